@@ -1,0 +1,99 @@
+//! `prm-ddpg map info|render`: look at a map before training or planning on it.
+
+use std::path::PathBuf;
+
+use clap::Subcommand;
+
+use crate::error::{Error, Result};
+use crate::geometry::{Point, Vector};
+use crate::lidar::{Lidar, LidarConfig};
+use crate::maps::load_map;
+use crate::plot::{Layer, Scene, render};
+use crate::robot::RobotConfig;
+
+/// `map` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum MapCommand {
+    /// Print size, obstacle count, free area and whether start and goal are free.
+    Info {
+        /// Map file (.toml or ROS .yaml) or built-in name (fe, se).
+        map: String,
+        /// Robot radius used for the start/goal check, metres.
+        #[arg(long, default_value_t = RobotConfig::default().radius)]
+        radius: f64,
+    },
+    /// Draw the map, its start and goal, and optionally a lidar scan.
+    Render {
+        /// Map file (.toml or ROS .yaml) or built-in name (fe, se).
+        map: String,
+        /// Output picture (.svg or .png).
+        #[arg(long)]
+        out: PathBuf,
+        /// Draw a scan of the default lidar from this pose: x,y,theta.
+        #[arg(long)]
+        pose: Option<String>,
+        /// Number of lidar beams for the drawn scan.
+        #[arg(long, default_value_t = LidarConfig::default().beams)]
+        beams: usize,
+    },
+}
+
+/// Runs a `map` subcommand.
+pub fn run(cmd: MapCommand) -> Result<()> {
+    match cmd {
+        MapCommand::Info { map, radius } => info(&map, radius),
+        MapCommand::Render { map, out, pose, beams } => render_map(&map, &out, pose.as_deref(), beams),
+    }
+}
+
+fn info(map_arg: &str, radius: f64) -> Result<()> {
+    if !(radius.is_finite() && radius >= 0.0) {
+        return Err(Error::Usage(format!("--radius {radius}: must be a finite number of metres, at least 0")));
+    }
+    let map = load_map(&super::map_arg(map_arg))?;
+    let w = &map.world;
+    let (area, cell) = w.free_area();
+    println!("map {} ({})", w.name(), map.source.display());
+    println!("size {} m x {} m, {} obstacles", w.width(), w.height(), w.obstacles().len());
+    println!("free area {:.2} m^2 of {:.2} m^2 (grid {:.3} m)", area, w.width() * w.height(), cell);
+    let mut problems = Vec::new();
+    for (name, p) in [("start", map.start), ("goal", map.goal)] {
+        match p {
+            None => println!("{name}: not given"),
+            Some(p) => {
+                let c = w.clearance(&p);
+                let free = w.is_free(&p, radius);
+                println!("{name} ({}, {}): clearance {:.3} m, {} for a robot of radius {radius} m", p.x, p.y, c, if free { "free" } else { "NOT free" });
+                if !free {
+                    problems.push(format!("{name} ({}, {}) has clearance {c:.3} m, less than the robot radius {radius} m: move it away from obstacles and walls", p.x, p.y));
+                }
+            }
+        }
+    }
+    if problems.is_empty() { Ok(()) } else { Err(Error::Usage(format!("{}: {}", map.source.display(), problems.join("; ")))) }
+}
+
+fn render_map(map_arg: &str, out: &std::path::Path, pose: Option<&str>, beams: usize) -> Result<()> {
+    let map = load_map(&super::map_arg(map_arg))?;
+    let mut scene = Scene::new(&map.world, format!("{} ({} x {} m)", map.world.name(), map.world.width(), map.world.height()));
+    scene.start = map.start;
+    scene.goal = map.goal;
+    if let Some(text) = pose {
+        let pose = super::pose_arg("--pose", text)?;
+        if !map.world.contains(&pose.position()) {
+            return Err(Error::Usage(format!("--pose {text}: the position lies outside the map [0, {}] x [0, {}]", map.world.width(), map.world.height())));
+        }
+        let config = LidarConfig { beams, ..LidarConfig::default() };
+        crate::config::Validate::validate(&config).map_err(|e| Error::Usage(format!("--beams: {e}")))?;
+        let lidar = Lidar::new(config);
+        let ranges = lidar.scan(&map.world, &pose);
+        let origin = pose.position();
+        let ends: Vec<Point> = lidar.angles().iter().zip(&ranges).map(|(a, r)| origin + Vector::new((pose.theta + a).cos(), (pose.theta + a).sin()) * *r).collect();
+        scene.layers.push(Layer::Scan { origin, ends });
+        let shown: Vec<String> = ranges.iter().map(|r| format!("{r:.3}")).collect();
+        println!("scan from ({}, {}, {}): [{}] m", pose.x, pose.y, pose.theta, shown.join(", "));
+    }
+    render(&scene, out)?;
+    println!("wrote {}", out.display());
+    Ok(())
+}

@@ -1,0 +1,53 @@
+//! The command line: one file per subcommand, each a thin layer over the library.
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+use crate::error::{Error, Result};
+use crate::geometry::{Point, parse_numbers, parse_point};
+use crate::robot::Pose;
+
+pub mod map;
+
+/// prm-ddpg: train and evaluate hybrid PRM + DDPG navigation for a differential-drive robot.
+#[derive(Debug, Parser)]
+#[command(name = "prm-ddpg", version, about)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Inspect and draw map files.
+    #[command(subcommand)]
+    Map(map::MapCommand),
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Map(cmd) => map::run(cmd),
+    }
+}
+
+/// Parses `x,y` from the command line, naming the option on error.
+pub fn point_arg(option: &str, text: &str) -> Result<Point> {
+    parse_point(text).ok_or_else(|| Error::Usage(format!("{option} {text:?}: expected two numbers x,y in metres, for example {option} 2.0,3.5")))
+}
+
+/// Parses `x,y,theta` from the command line, naming the option on error.
+pub fn pose_arg(option: &str, text: &str) -> Result<Pose> {
+    match parse_numbers(text).as_deref() {
+        Some([x, y, t]) => Ok(Pose::new(*x, *y, *t)),
+        _ => Err(Error::Usage(format!("{option} {text:?}: expected x,y,theta (metres, metres, radians), for example {option} 2,2,0.5"))),
+    }
+}
+
+/// A map argument: a built-in name (`fe`, `se`) or a path to a TOML or ROS YAML map.
+pub fn map_arg(text: &str) -> PathBuf {
+    PathBuf::from(text)
+}

@@ -1,0 +1,122 @@
+//! A planar lidar: beams spread evenly around the heading, exact ray casts against the world.
+//!
+//! Defaults follow the paper (section V) and MathWorks' example behind it: 7 beams over
+//! [-3*pi/8, 3*pi/8] (about +-1.178 rad, pi/8 apart), readings clipped to [0.2, 3.0] m, and a
+//! beam that hits nothing reads the maximum range.
+
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use crate::config::{self, Validate};
+use crate::error::FieldError;
+use crate::geometry::Real;
+use crate::robot::Pose;
+use crate::world::World;
+
+/// Most beams a scan may have: beyond this the observation would dwarf everything else.
+pub const MAX_BEAMS: usize = 1_024;
+
+/// `[lidar]`: beam layout, range limits and noise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LidarConfig {
+    /// Number of beams (paper: 7).
+    pub beams: usize,
+    /// Beams span [-half_angle, +half_angle] around the heading, radians (paper: 1.178).
+    pub half_angle: Real,
+    /// Readings below this are reported as this, metres (paper: 0.2).
+    pub min_range: Real,
+    /// Maximum range; a beam that hits nothing reads this, metres (paper: 3.0).
+    pub max_range: Real,
+    /// Standard deviation of additive Gaussian range noise, metres (0 = exact).
+    pub noise_std: Real,
+    /// Seed of the noise stream, kept apart from every other random stream.
+    pub noise_seed: u64,
+}
+
+impl Default for LidarConfig {
+    fn default() -> Self {
+        Self { beams: 7, half_angle: 1.178, min_range: 0.2, max_range: 3.0, noise_std: 0.0, noise_seed: 0 }
+    }
+}
+
+impl Validate for LidarConfig {
+    fn validate(&self) -> Result<(), FieldError> {
+        config::count_in_range("lidar.beams", self.beams, 1, MAX_BEAMS)?;
+        config::in_range("lidar.half_angle", self.half_angle, 0.0, std::f64::consts::PI)?;
+        config::in_range("lidar.min_range", self.min_range, 0.0, 1e3)?;
+        config::in_range("lidar.max_range", self.max_range, 1e-3, 1e4)?;
+        if self.max_range <= self.min_range {
+            return Err(FieldError::new("lidar.max_range", self.max_range, format!("must be greater than lidar.min_range ({})", self.min_range)));
+        }
+        config::in_range("lidar.noise_std", self.noise_std, 0.0, 10.0)?;
+        Ok(())
+    }
+}
+
+/// A lidar with its beam angles precomputed (relative to the heading, radians).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Lidar {
+    /// The configuration it was built from.
+    pub config: LidarConfig,
+    angles: Vec<Real>,
+}
+
+impl Lidar {
+    /// A lidar from a (validated) configuration.
+    pub fn new(config: LidarConfig) -> Self {
+        let n = config.beams;
+        let angles = if n == 1 {
+            vec![0.0]
+        } else {
+            let step = 2.0 * config.half_angle / (n - 1) as Real;
+            (0..n).map(|i| -config.half_angle + i as Real * step).collect()
+        };
+        Self { config, angles }
+    }
+
+    /// Beam angles relative to the heading, radians, from right (negative) to left.
+    pub fn angles(&self) -> &[Real] {
+        &self.angles
+    }
+
+    /// Number of beams.
+    pub fn beams(&self) -> usize {
+        self.angles.len()
+    }
+
+    /// Noise-free scan from `pose` into `out` (one range per beam, metres, clipped).
+    ///
+    /// # Panics
+    /// If `out.len()` differs from the number of beams (a programming error, not user input).
+    pub fn scan_into(&self, world: &World, pose: &Pose, out: &mut [Real]) {
+        assert_eq!(out.len(), self.angles.len(), "scan buffer has the wrong length");
+        let origin = pose.position();
+        let (lo, hi) = (self.config.min_range, self.config.max_range);
+        for (r, a) in out.iter_mut().zip(&self.angles) {
+            let hit = world.cast_ray(&origin, pose.theta + a, hi).unwrap_or(hi);
+            *r = hit.clamp(lo, hi);
+        }
+    }
+
+    /// Noise-free scan from `pose`.
+    pub fn scan(&self, world: &World, pose: &Pose) -> Vec<Real> {
+        let mut out = vec![0.0; self.angles.len()];
+        self.scan_into(world, pose, &mut out);
+        out
+    }
+
+    /// Adds the configured Gaussian noise to a scan and clips again; a no-op when
+    /// `noise_std` is 0, so noise-free runs draw nothing from `rng`.
+    pub fn add_noise<R: Rng + ?Sized>(&self, ranges: &mut [Real], rng: &mut R) {
+        if self.config.noise_std <= 0.0 {
+            return;
+        }
+        let Ok(normal) = Normal::new(0.0, self.config.noise_std) else { return };
+        let (lo, hi) = (self.config.min_range, self.config.max_range);
+        for r in ranges.iter_mut() {
+            *r = (*r + normal.sample(rng)).clamp(lo, hi);
+        }
+    }
+}

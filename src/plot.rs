@@ -1,0 +1,280 @@
+//! Pictures of maps, scans, roadmaps and paths, as SVG or PNG (by the file extension).
+//!
+//! Algorithms return data; this module is the only one that draws. A [`Scene`] is a map plus
+//! layers drawn in order; [`render`] writes one scene, [`render_panels`] several side by side
+//! (as the paper's Figures 9 and 10 compare methods). Drawing uses the plotters crate; text in
+//! PNG files uses the Ubuntu Light font shipped by `epaint_default_fonts`, so no system fonts
+//! are needed.
+
+use std::path::Path;
+use std::sync::Once;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::geometry::Point;
+use crate::world::{Obstacle, World};
+
+/// Pixels per metre of the drawing, capped by [`MAX_PANEL_PX`].
+const PX_PER_METRE: f64 = 48.0;
+/// Largest panel side in pixels, so a 500 m map does not make a 24,000 px image.
+const MAX_PANEL_PX: f64 = 1400.0;
+/// Smallest panel side in pixels, so a 2 m map is still readable.
+const MIN_PANEL_PX: f64 = 360.0;
+/// Vertices used to draw a circle obstacle.
+const CIRCLE_SEGMENTS: usize = 72;
+/// Font family name registered with plotters.
+const FONT: &str = "sans-serif";
+
+/// An sRGB colour.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Rgb(pub u8, pub u8, pub u8);
+
+impl Rgb {
+    /// Obstacle fill.
+    pub const OBSTACLE: Rgb = Rgb(90, 90, 100);
+    /// Start marker.
+    pub const START: Rgb = Rgb(20, 150, 60);
+    /// Goal marker.
+    pub const GOAL: Rgb = Rgb(210, 40, 40);
+    /// Lidar beams.
+    pub const LIDAR: Rgb = Rgb(240, 150, 0);
+    /// Roadmap / tree edges.
+    pub const GRAPH: Rgb = Rgb(170, 190, 230);
+    /// A palette for methods, in order.
+    pub const PALETTE: [Rgb; 6] = [Rgb(31, 119, 180), Rgb(214, 39, 40), Rgb(44, 160, 44), Rgb(148, 103, 189), Rgb(255, 127, 14), Rgb(23, 190, 207)];
+
+    fn color(self) -> RGBColor {
+        RGBColor(self.0, self.1, self.2)
+    }
+}
+
+/// One thing drawn on a map.
+#[derive(Debug, Clone)]
+pub enum Layer {
+    /// A polyline (a path or a trajectory), optionally named in the legend.
+    Polyline {
+        /// Vertices, metres.
+        points: Vec<Point>,
+        /// Colour.
+        color: Rgb,
+        /// Line width in pixels.
+        width: u32,
+        /// Legend entry.
+        label: Option<String>,
+    },
+    /// Loose segments (roadmap or tree edges).
+    Segments {
+        /// Segment end points, metres.
+        segments: Vec<(Point, Point)>,
+        /// Colour.
+        color: Rgb,
+    },
+    /// Dots (roadmap nodes, waypoints).
+    Points {
+        /// Positions, metres.
+        points: Vec<Point>,
+        /// Colour.
+        color: Rgb,
+        /// Radius in pixels.
+        size: u32,
+        /// Legend entry.
+        label: Option<String>,
+    },
+    /// A lidar scan: beams from `origin` to each end point.
+    Scan {
+        /// Sensor position.
+        origin: Point,
+        /// Beam end points (hit or maximum range).
+        ends: Vec<Point>,
+    },
+    /// Extra obstacles drawn in a different colour (for example unseen ones).
+    Obstacles {
+        /// The obstacles.
+        obstacles: Vec<Obstacle>,
+        /// Fill colour.
+        color: Rgb,
+        /// Legend entry.
+        label: Option<String>,
+    },
+}
+
+/// A map with a title and layers.
+#[derive(Debug, Clone)]
+pub struct Scene<'a> {
+    /// The map drawn underneath.
+    pub world: &'a World,
+    /// Caption above the panel.
+    pub title: String,
+    /// Start marker.
+    pub start: Option<Point>,
+    /// Goal marker.
+    pub goal: Option<Point>,
+    /// Layers, drawn in order.
+    pub layers: Vec<Layer>,
+}
+
+impl<'a> Scene<'a> {
+    /// A scene of `world` with no layers.
+    pub fn new(world: &'a World, title: impl Into<String>) -> Self {
+        Self { world, title: title.into(), start: None, goal: None, layers: Vec::new() }
+    }
+}
+
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The bytes are a valid TTF shipped by the crate; failure would only lose text.
+        let _ = plotters::style::register_font(FONT, FontStyle::Normal, epaint_default_fonts::UBUNTU_LIGHT);
+    });
+}
+
+/// Pixel size of one panel for `world`, keeping one metre the same length on both axes.
+fn panel_size(world: &World) -> (u32, u32) {
+    let (w, h) = (world.width(), world.height());
+    let mut scale = PX_PER_METRE;
+    let longest = w.max(h);
+    if longest * scale > MAX_PANEL_PX {
+        scale = MAX_PANEL_PX / longest;
+    }
+    if longest * scale < MIN_PANEL_PX {
+        scale = MIN_PANEL_PX / longest;
+    }
+    // Margins for the axes and the caption.
+    ((w * scale) as u32 + 70, (h * scale) as u32 + 80)
+}
+
+/// Writes one scene to `path` (`.svg` or `.png`).
+pub fn render(scene: &Scene, path: &Path) -> Result<()> {
+    render_panels(std::slice::from_ref(scene), path)
+}
+
+/// Writes several scenes side by side to `path` (`.svg` or `.png`).
+pub fn render_panels(scenes: &[Scene], path: &Path) -> Result<()> {
+    if scenes.is_empty() {
+        return Err(Error::Usage("nothing to draw".into()));
+    }
+    register_font();
+    let (pw, ph) = scenes.iter().map(|s| panel_size(s.world)).fold((0, 0), |(a, b), (w, h)| (a.max(w), b.max(h)));
+    let size = (pw * scenes.len() as u32, ph);
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    let draw_err = |e: String| Error::Usage(format!("{}: cannot draw: {e}", path.display()));
+    match ext.as_deref() {
+        Some("svg") => {
+            let root = SVGBackend::new(path, size).into_drawing_area();
+            draw_all(&root, scenes).map_err(draw_err)?;
+            root.present().map_err(|e| draw_err(e.to_string()))
+        }
+        Some("png") => {
+            let root = BitMapBackend::new(path, size).into_drawing_area();
+            draw_all(&root, scenes).map_err(draw_err)?;
+            root.present().map_err(|e| draw_err(e.to_string()))
+        }
+        _ => Err(Error::Usage(format!("{}: unknown picture format: use a .svg or .png file name", path.display()))),
+    }
+}
+
+fn draw_all<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, scenes: &[Scene]) -> Result<(), String> {
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let panels = root.split_evenly((1, scenes.len()));
+    for (area, scene) in panels.iter().zip(scenes) {
+        draw_scene(area, scene).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+fn circle_points(c: [f64; 2], r: f64) -> Vec<(f64, f64)> {
+    (0..CIRCLE_SEGMENTS)
+        .map(|i| {
+            let a = i as f64 / CIRCLE_SEGMENTS as f64 * std::f64::consts::TAU;
+            (c[0] + r * a.cos(), c[1] + r * a.sin())
+        })
+        .collect()
+}
+
+fn obstacle_outline(o: &Obstacle) -> Vec<(f64, f64)> {
+    match o {
+        Obstacle::Rect { min, max } => vec![(min[0], min[1]), (max[0], min[1]), (max[0], max[1]), (min[0], max[1])],
+        Obstacle::Circle { center, radius } => circle_points(*center, *radius),
+        Obstacle::Polygon { points } => points.iter().map(|p| (p[0], p[1])).collect(),
+    }
+}
+
+fn xy(p: &Point) -> (f64, f64) {
+    (p.x, p.y)
+}
+
+fn draw_scene<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, scene: &Scene) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let w = scene.world;
+    let mut chart = ChartBuilder::on(area)
+        .caption(&scene.title, (FONT, 18))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(35)
+        .build_cartesian_2d(0.0..w.width(), 0.0..w.height())?;
+    chart.configure_mesh().light_line_style(WHITE).label_style((FONT, 12)).x_desc("x (m)").y_desc("y (m)").draw()?;
+    let fill = Rgb::OBSTACLE.color().filled();
+    chart.draw_series(w.obstacles().iter().map(|o| Polygon::new(obstacle_outline(o), fill)))?;
+    // The border wall.
+    chart.draw_series(std::iter::once(PathElement::new(
+        vec![(0.0, 0.0), (w.width(), 0.0), (w.width(), w.height()), (0.0, w.height()), (0.0, 0.0)],
+        BLACK.stroke_width(2),
+    )))?;
+    let mut has_legend = false;
+    for layer in &scene.layers {
+        match layer {
+            Layer::Polyline { points, color, width, label } => {
+                let style = color.color().stroke_width(*width);
+                let s = chart.draw_series(LineSeries::new(points.iter().map(xy), style))?;
+                if let Some(l) = label {
+                    has_legend = true;
+                    s.label(l).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+                }
+            }
+            Layer::Segments { segments, color } => {
+                let style = color.color().stroke_width(1);
+                chart.draw_series(segments.iter().map(|(a, b)| PathElement::new(vec![xy(a), xy(b)], style)))?;
+            }
+            Layer::Points { points, color, size, label } => {
+                let style = color.color().filled();
+                let r = *size;
+                let s = chart.draw_series(points.iter().map(|p| Circle::new(xy(p), r, style)))?;
+                if let Some(l) = label {
+                    has_legend = true;
+                    s.label(l).legend(move |(x, y)| Circle::new((x + 9, y), r, style));
+                }
+            }
+            Layer::Scan { origin, ends } => {
+                let style = Rgb::LIDAR.color().stroke_width(1);
+                chart.draw_series(ends.iter().map(|e| PathElement::new(vec![xy(origin), xy(e)], style)))?;
+                chart.draw_series(ends.iter().map(|e| Circle::new(xy(e), 3, Rgb::LIDAR.color().filled())))?;
+            }
+            Layer::Obstacles { obstacles, color, label } => {
+                let style = color.color().filled();
+                let s = chart.draw_series(obstacles.iter().map(|o| Polygon::new(obstacle_outline(o), style)))?;
+                if let Some(l) = label {
+                    has_legend = true;
+                    s.label(l).legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], style));
+                }
+            }
+        }
+    }
+    for (p, color, name) in [(scene.start, Rgb::START, "start"), (scene.goal, Rgb::GOAL, "goal")] {
+        if let Some(p) = p {
+            let style = color.color().filled();
+            has_legend = true;
+            chart.draw_series(std::iter::once(Circle::new(xy(&p), 6, style)))?.label(name).legend(move |(x, y)| Circle::new((x + 9, y), 5, style));
+        }
+    }
+    if has_legend {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FONT, 12))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()?;
+    }
+    Ok(())
+}
