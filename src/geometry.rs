@@ -32,7 +32,5 @@ pub fn parse_point(text: &str) -> Option<Point> {
 
 /// Parses a comma-separated list of finite numbers.
 pub fn parse_numbers(text: &str) -> Option<Vec<Real>> {
-    text.split(',')
-        .map(|s| s.trim().parse::<Real>().ok().filter(|v| v.is_finite()))
-        .collect()
+    text.split(',').map(|s| s.trim().parse::<Real>().ok().filter(|v| v.is_finite())).collect()
 }

@@ -48,7 +48,11 @@ impl Validate for LidarConfig {
         config::in_range("lidar.min_range", self.min_range, 0.0, 1e3)?;
         config::in_range("lidar.max_range", self.max_range, 1e-3, 1e4)?;
         if self.max_range <= self.min_range {
-            return Err(FieldError::new("lidar.max_range", self.max_range, format!("must be greater than lidar.min_range ({})", self.min_range)));
+            return Err(FieldError::new(
+                "lidar.max_range",
+                self.max_range,
+                format!("must be greater than lidar.min_range ({})", self.min_range),
+            ));
         }
         config::in_range("lidar.noise_std", self.noise_std, 0.0, 10.0)?;
         Ok(())

@@ -114,10 +114,18 @@ fn check_query_point(world: &World, key: &str, p: Option<Point>) -> Result<(), F
     let Some(p) = p else { return Ok(()) };
     let shown = format!("[{}, {}]", p.x, p.y);
     if !(p.x.is_finite() && p.y.is_finite()) || !world.contains(&p) {
-        return Err(FieldError::new(key, shown, format!("lies outside the map [0, {}] x [0, {}]: move it inside", world.width(), world.height())));
+        return Err(FieldError::new(
+            key,
+            shown,
+            format!("lies outside the map [0, {}] x [0, {}]: move it inside", world.width(), world.height()),
+        ));
     }
     if let Some(i) = world.obstacle_at(&p) {
-        return Err(FieldError::new(key, shown, format!("lies inside obstacles[{i}] ({}): move it into free space", world.obstacles()[i].kind())));
+        return Err(FieldError::new(
+            key,
+            shown,
+            format!("lies inside obstacles[{i}] ({}): move it into free space", world.obstacles()[i].kind()),
+        ));
     }
     Ok(())
 }
@@ -159,12 +167,19 @@ pub fn load_ros_map(yaml_path: &Path) -> Result<Map> {
         return bad("origin", format!("{:?}", y.origin), "must be [x, y, yaw] with finite numbers");
     }
     if y.origin[2].abs() > 1e-9 {
-        return bad("origin", format!("{:?}", y.origin), "rotated maps (yaw != 0) are not supported: rotate the image instead");
+        return bad(
+            "origin",
+            format!("{:?}", y.origin),
+            "rotated maps (yaw != 0) are not supported: rotate the image instead",
+        );
     }
     if y.negate > 1 {
         return bad("negate", y.negate.to_string(), "must be 0 or 1");
     }
-    if !(0.0..=1.0).contains(&y.free_thresh) || !(0.0..=1.0).contains(&y.occupied_thresh) || y.free_thresh > y.occupied_thresh {
+    if !(0.0..=1.0).contains(&y.free_thresh)
+        || !(0.0..=1.0).contains(&y.occupied_thresh)
+        || y.free_thresh > y.occupied_thresh
+    {
         return bad(
             "free_thresh",
             format!("{} (occupied_thresh {})", y.free_thresh, y.occupied_thresh),
@@ -201,7 +216,14 @@ struct Grid {
 
 fn read_occupancy(image_path: &Path, yaml_path: &Path, y: &RosMapYaml) -> Result<Grid> {
     if !image_path.exists() {
-        return Err(Error::parse(yaml_path, format!("image = {:?}: file {} does not exist (paths are relative to the YAML file)", y.image, image_path.display())));
+        return Err(Error::parse(
+            yaml_path,
+            format!(
+                "image = {:?}: file {} does not exist (paths are relative to the YAML file)",
+                y.image,
+                image_path.display()
+            ),
+        ));
     }
     let open = || {
         image::ImageReader::open(image_path)
@@ -209,11 +231,23 @@ fn read_occupancy(image_path: &Path, yaml_path: &Path, y: &RosMapYaml) -> Result
             .with_guessed_format()
             .map_err(|e| Error::io(image_path, "cannot read", e))
     };
-    let (cols, rows) = open()?.into_dimensions().map_err(|e| Error::parse(image_path, format!("not a readable PGM/PNG image: {e}")))?;
+    let (cols, rows) = open()?
+        .into_dimensions()
+        .map_err(|e| Error::parse(image_path, format!("not a readable PGM/PNG image: {e}")))?;
     if cols == 0 || rows == 0 || u64::from(cols) * u64::from(rows) > MAX_GRID_CELLS {
-        return Err(Error::parse(image_path, format!("image is {cols} x {rows} cells; between 1 and {MAX_GRID_CELLS} cells are supported (downsample the map)")));
+        return Err(Error::parse(
+            image_path,
+            format!(
+                "image is {cols} x {rows} cells; between 1 and {MAX_GRID_CELLS} cells are supported (downsample the map)"
+            ),
+        ));
     }
-    let img = open()?.decode().map_err(|e| Error::parse(image_path, format!("cannot decode image (truncated or header does not match the data?): {e}")))?.to_luma8();
+    let img = open()?
+        .decode()
+        .map_err(|e| {
+            Error::parse(image_path, format!("cannot decode image (truncated or header does not match the data?): {e}"))
+        })?
+        .to_luma8();
     let (cols, rows) = (cols as usize, rows as usize);
     let mut blocked = vec![false; rows * cols];
     for (r_img, row) in img.rows().enumerate() {
@@ -236,7 +270,10 @@ fn merge_cells(grid: &Grid, res: Real) -> Vec<Obstacle> {
     let mut open: Vec<(usize, usize, usize)> = Vec::new();
     let mut out = Vec::new();
     let close = |(c0, c1, r0): (usize, usize, usize), r_end: usize, out: &mut Vec<Obstacle>| {
-        out.push(Obstacle::Rect { min: [c0 as Real * res, r0 as Real * res], max: [c1 as Real * res, r_end as Real * res] });
+        out.push(Obstacle::Rect {
+            min: [c0 as Real * res, r0 as Real * res],
+            max: [c1 as Real * res, r_end as Real * res],
+        });
     };
     for r in 0..=grid.rows {
         let mut runs = Vec::new();

@@ -43,7 +43,14 @@ impl Rgb {
     /// Roadmap / tree edges.
     pub const GRAPH: Rgb = Rgb(170, 190, 230);
     /// A palette for methods, in order.
-    pub const PALETTE: [Rgb; 6] = [Rgb(31, 119, 180), Rgb(214, 39, 40), Rgb(44, 160, 44), Rgb(148, 103, 189), Rgb(255, 127, 14), Rgb(23, 190, 207)];
+    pub const PALETTE: [Rgb; 6] = [
+        Rgb(31, 119, 180),
+        Rgb(214, 39, 40),
+        Rgb(44, 160, 44),
+        Rgb(148, 103, 189),
+        Rgb(255, 127, 14),
+        Rgb(23, 190, 207),
+    ];
 
     fn color(self) -> RGBColor {
         RGBColor(self.0, self.1, self.2)
@@ -205,7 +212,10 @@ fn xy(p: &Point) -> (f64, f64) {
     (p.x, p.y)
 }
 
-fn draw_scene<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, scene: &Scene) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+fn draw_scene<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    scene: &Scene,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let w = scene.world;
     let mut chart = ChartBuilder::on(area)
         .caption(&scene.title, (FONT, 18))
@@ -264,7 +274,10 @@ fn draw_scene<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, scene: &Scene) 
         if let Some(p) = p {
             let style = color.color().filled();
             has_legend = true;
-            chart.draw_series(std::iter::once(Circle::new(xy(&p), 6, style)))?.label(name).legend(move |(x, y)| Circle::new((x + 9, y), 5, style));
+            chart
+                .draw_series(std::iter::once(Circle::new(xy(&p), 6, style)))?
+                .label(name)
+                .legend(move |(x, y)| Circle::new((x + 9, y), 5, style));
         }
     }
     if has_legend {

@@ -63,7 +63,11 @@ impl Obstacle {
         match self {
             Obstacle::Rect { min, max } => {
                 if !finite(min) || !finite(max) {
-                    return Err(FieldError::new(format!("{key}.rect"), format!("{min:?}..{max:?}"), "coordinates must be finite numbers"));
+                    return Err(FieldError::new(
+                        format!("{key}.rect"),
+                        format!("{min:?}..{max:?}"),
+                        "coordinates must be finite numbers",
+                    ));
                 }
                 if !(min[0] < max[0] && min[1] < max[1]) {
                     return Err(FieldError::new(
@@ -75,22 +79,38 @@ impl Obstacle {
             }
             Obstacle::Circle { center, radius } => {
                 if !finite(center) {
-                    return Err(FieldError::new(format!("{key}.circle.center"), format!("{center:?}"), "must be finite numbers"));
+                    return Err(FieldError::new(
+                        format!("{key}.circle.center"),
+                        format!("{center:?}"),
+                        "must be finite numbers",
+                    ));
                 }
                 if !(radius.is_finite() && *radius > 0.0) {
-                    return Err(FieldError::new(format!("{key}.circle.radius"), radius, "must be a finite number greater than 0"));
+                    return Err(FieldError::new(
+                        format!("{key}.circle.radius"),
+                        radius,
+                        "must be a finite number greater than 0",
+                    ));
                 }
             }
             Obstacle::Polygon { points } => {
                 let k = format!("{key}.polygon.points");
                 if points.len() < 3 || points.len() > MAX_POLYGON_VERTICES {
-                    return Err(FieldError::new(k, format!("{} vertices", points.len()), format!("a polygon needs 3 to {MAX_POLYGON_VERTICES} vertices")));
+                    return Err(FieldError::new(
+                        k,
+                        format!("{} vertices", points.len()),
+                        format!("a polygon needs 3 to {MAX_POLYGON_VERTICES} vertices"),
+                    ));
                 }
                 if !points.iter().all(finite) {
                     return Err(FieldError::new(k, "non-finite value", "coordinates must be finite numbers"));
                 }
                 if convex_ccw(points).is_none() {
-                    return Err(FieldError::new(k, format!("{points:?}"), "the polygon must be convex with no repeated or collinear-only vertices (split a concave shape into convex parts)"));
+                    return Err(FieldError::new(
+                        k,
+                        format!("{points:?}"),
+                        "the polygon must be convex with no repeated or collinear-only vertices (split a concave shape into convex parts)",
+                    ));
                 }
             }
         }
@@ -120,10 +140,9 @@ impl Obstacle {
     pub fn bounds(&self) -> (Point, Point) {
         match self {
             Obstacle::Rect { min, max } => (Point::new(min[0], min[1]), Point::new(max[0], max[1])),
-            Obstacle::Circle { center, radius } => (
-                Point::new(center[0] - radius, center[1] - radius),
-                Point::new(center[0] + radius, center[1] + radius),
-            ),
+            Obstacle::Circle { center, radius } => {
+                (Point::new(center[0] - radius, center[1] - radius), Point::new(center[0] + radius, center[1] + radius))
+            }
             Obstacle::Polygon { points } => {
                 let mut lo = Point::new(Real::INFINITY, Real::INFINITY);
                 let mut hi = Point::new(Real::NEG_INFINITY, Real::NEG_INFINITY);
@@ -189,14 +208,27 @@ impl World {
     /// Builds a world, validating the size and every obstacle.
     ///
     /// Obstacles may overlap each other and the border; parts outside the map are harmless.
-    pub fn new(name: impl Into<String>, width: Real, height: Real, obstacles: Vec<Obstacle>) -> Result<Self, FieldError> {
+    pub fn new(
+        name: impl Into<String>,
+        width: Real,
+        height: Real,
+        obstacles: Vec<Obstacle>,
+    ) -> Result<Self, FieldError> {
         for (key, v) in [("width", width), ("height", height)] {
             if !(v.is_finite() && v > 0.0 && v <= MAX_MAP_SIDE) {
-                return Err(FieldError::new(key, v, format!("must be a number of metres greater than 0 and at most {MAX_MAP_SIDE}")));
+                return Err(FieldError::new(
+                    key,
+                    v,
+                    format!("must be a number of metres greater than 0 and at most {MAX_MAP_SIDE}"),
+                ));
             }
         }
         if obstacles.len() > MAX_OBSTACLES {
-            return Err(FieldError::new("obstacles", format!("{} entries", obstacles.len()), format!("at most {MAX_OBSTACLES} obstacles are supported; merge small ones")));
+            return Err(FieldError::new(
+                "obstacles",
+                format!("{} entries", obstacles.len()),
+                format!("at most {MAX_OBSTACLES} obstacles are supported; merge small ones"),
+            ));
         }
         let mut parts = Vec::with_capacity(obstacles.len());
         for (i, o) in obstacles.iter().enumerate() {

@@ -63,32 +63,52 @@ fn info(map_arg: &str, radius: f64) -> Result<()> {
             Some(p) => {
                 let c = w.clearance(&p);
                 let free = w.is_free(&p, radius);
-                println!("{name} ({}, {}): clearance {:.3} m, {} for a robot of radius {radius} m", p.x, p.y, c, if free { "free" } else { "NOT free" });
+                println!(
+                    "{name} ({}, {}): clearance {:.3} m, {} for a robot of radius {radius} m",
+                    p.x,
+                    p.y,
+                    c,
+                    if free { "free" } else { "NOT free" }
+                );
                 if !free {
                     problems.push(format!("{name} ({}, {}) has clearance {c:.3} m, less than the robot radius {radius} m: move it away from obstacles and walls", p.x, p.y));
                 }
             }
         }
     }
-    if problems.is_empty() { Ok(()) } else { Err(Error::Usage(format!("{}: {}", map.source.display(), problems.join("; ")))) }
+    if problems.is_empty() {
+        Ok(())
+    } else {
+        Err(Error::Usage(format!("{}: {}", map.source.display(), problems.join("; "))))
+    }
 }
 
 fn render_map(map_arg: &str, out: &std::path::Path, pose: Option<&str>, beams: usize) -> Result<()> {
     let map = load_map(&super::map_arg(map_arg))?;
-    let mut scene = Scene::new(&map.world, format!("{} ({} x {} m)", map.world.name(), map.world.width(), map.world.height()));
+    let mut scene =
+        Scene::new(&map.world, format!("{} ({} x {} m)", map.world.name(), map.world.width(), map.world.height()));
     scene.start = map.start;
     scene.goal = map.goal;
     if let Some(text) = pose {
         let pose = super::pose_arg("--pose", text)?;
         if !map.world.contains(&pose.position()) {
-            return Err(Error::Usage(format!("--pose {text}: the position lies outside the map [0, {}] x [0, {}]", map.world.width(), map.world.height())));
+            return Err(Error::Usage(format!(
+                "--pose {text}: the position lies outside the map [0, {}] x [0, {}]",
+                map.world.width(),
+                map.world.height()
+            )));
         }
         let config = LidarConfig { beams, ..LidarConfig::default() };
         crate::config::Validate::validate(&config).map_err(|e| Error::Usage(format!("--beams: {e}")))?;
         let lidar = Lidar::new(config);
         let ranges = lidar.scan(&map.world, &pose);
         let origin = pose.position();
-        let ends: Vec<Point> = lidar.angles().iter().zip(&ranges).map(|(a, r)| origin + Vector::new((pose.theta + a).cos(), (pose.theta + a).sin()) * *r).collect();
+        let ends: Vec<Point> = lidar
+            .angles()
+            .iter()
+            .zip(&ranges)
+            .map(|(a, r)| origin + Vector::new((pose.theta + a).cos(), (pose.theta + a).sin()) * *r)
+            .collect();
         scene.layers.push(Layer::Scan { origin, ends });
         let shown: Vec<String> = ranges.iter().map(|r| format!("{r:.3}")).collect();
         println!("scan from ({}, {}, {}): [{}] m", pose.x, pose.y, pose.theta, shown.join(", "));

@@ -36,14 +36,18 @@ pub fn run(cli: Cli) -> Result<()> {
 
 /// Parses `x,y` from the command line, naming the option on error.
 pub fn point_arg(option: &str, text: &str) -> Result<Point> {
-    parse_point(text).ok_or_else(|| Error::Usage(format!("{option} {text:?}: expected two numbers x,y in metres, for example {option} 2.0,3.5")))
+    parse_point(text).ok_or_else(|| {
+        Error::Usage(format!("{option} {text:?}: expected two numbers x,y in metres, for example {option} 2.0,3.5"))
+    })
 }
 
 /// Parses `x,y,theta` from the command line, naming the option on error.
 pub fn pose_arg(option: &str, text: &str) -> Result<Pose> {
     match parse_numbers(text).as_deref() {
         Some([x, y, t]) => Ok(Pose::new(*x, *y, *t)),
-        _ => Err(Error::Usage(format!("{option} {text:?}: expected x,y,theta (metres, metres, radians), for example {option} 2,2,0.5"))),
+        _ => Err(Error::Usage(format!(
+            "{option} {text:?}: expected x,y,theta (metres, metres, radians), for example {option} 2,2,0.5"
+        ))),
     }
 }
 
