@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::env::{EnvConfig, RewardConfig, ScenarioConfig};
 use crate::error::{Error, FieldError, Result};
 use crate::lidar::LidarConfig;
 use crate::robot::RobotConfig;
@@ -122,6 +123,12 @@ pub struct ExperimentConfig {
     pub robot: RobotConfig,
     /// The 2D lidar.
     pub lidar: LidarConfig,
+    /// Episode length and observation scaling.
+    pub env: EnvConfig,
+    /// Reward weights.
+    pub reward: RewardConfig,
+    /// How training and evaluation scenarios are drawn.
+    pub scenario: ScenarioConfig,
 }
 
 impl Validate for ExperimentConfig {
@@ -129,6 +136,9 @@ impl Validate for ExperimentConfig {
         self.map.validate()?;
         self.robot.validate()?;
         self.lidar.validate()?;
+        self.env.validate()?;
+        self.reward.validate()?;
+        self.scenario.validate()?;
         Ok(())
     }
 }

@@ -10,11 +10,13 @@
 
 pub mod cli;
 pub mod config;
+pub mod env;
 pub mod error;
 pub mod geometry;
 pub mod lidar;
 pub mod maps;
 pub mod plot;
+pub mod rng;
 pub mod robot;
 pub mod world;
 

@@ -1,0 +1,50 @@
+//! The navigation environment, kept apart from the agent.
+//!
+//! An episode drives the robot from a start pose toward a goal point (later a PRM waypoint).
+//! Observation, in this order, each scaled to about [-1, 1]:
+//! the lidar ranges `2 r / r_max - 1` (as MathWorks' example does), the distance to the goal
+//! `2 min(d / distance_scale, 1) - 1`, the angle to the goal relative to the heading `/ pi`,
+//! and the previous command `2 v / v_max - 1` and `w / w_max`.
+//! Action: the actor's tanh output `a` in [-1, 1]^2, mapped to `v = (a1 + 1) / 2 * v_max` and
+//! `w = a2 * w_max`.
+//! An episode ends by collision or arrival (terminated) or at the step limit (truncated: the
+//! state did not fail, so learning bootstraps through it).
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{self, Validate};
+use crate::error::FieldError;
+
+mod nav;
+mod reward;
+mod scenario;
+mod vec_env;
+
+pub use nav::{NavEnv, NavState, Outcome, StepResult, obs_dim};
+pub use reward::{RewardConfig, StepFacts};
+pub use scenario::{MAX_SCENARIO_TRIES, Scenario, ScenarioConfig};
+pub use vec_env::{EpisodeSummary, VecEnv, VecEnvState};
+
+/// `[env]`: episode length and observation scaling.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EnvConfig {
+    /// Steps before an episode is truncated (600 steps = 60 s at dt 0.1; an 8 m goal needs
+    /// about 27 s driven straight, so this leaves room for detours).
+    pub max_steps: usize,
+    /// Goal distances at or beyond this read as the largest observation value, m.
+    pub distance_scale: f64,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        Self { max_steps: 600, distance_scale: 10.0 }
+    }
+}
+
+impl Validate for EnvConfig {
+    fn validate(&self) -> Result<(), FieldError> {
+        config::count_in_range("env.max_steps", self.max_steps, 1, 10_000_000)?;
+        config::in_range("env.distance_scale", self.distance_scale, 1e-3, 1e6)
+    }
+}

@@ -1,0 +1,310 @@
+//! One navigation environment: a robot, its lidar, a world and a goal.
+
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use super::{EnvConfig, RewardConfig, StepFacts};
+use crate::geometry::{Point, Real};
+use crate::lidar::Lidar;
+use crate::rng::StreamRng;
+use crate::robot::{DiffDrive, Pose, wrap_angle};
+use crate::world::World;
+
+/// Observation length for a lidar of `beams` beams: ranges, goal distance, goal angle,
+/// previous v and w.
+pub fn obs_dim(beams: usize) -> usize {
+    beams + 4
+}
+
+/// How an episode (or a step) ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Outcome {
+    /// Still going.
+    Running,
+    /// Reached the goal.
+    Goal,
+    /// Hit an obstacle or the border.
+    Collision,
+    /// Hit the step limit.
+    Timeout,
+}
+
+impl Outcome {
+    /// Lower-case name for logs and tables.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Outcome::Running => "running",
+            Outcome::Goal => "goal",
+            Outcome::Collision => "collision",
+            Outcome::Timeout => "timeout",
+        }
+    }
+}
+
+/// The result of one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepResult {
+    /// Reward of the step.
+    pub reward: Real,
+    /// The episode ended in a state that does not continue (goal or collision).
+    pub terminated: bool,
+    /// The episode was cut by the step limit.
+    pub truncated: bool,
+    /// How the step ended.
+    pub outcome: Outcome,
+}
+
+/// Everything that changes during an episode (for checkpoints and exact resume).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NavState {
+    /// Robot pose.
+    pub pose: Pose,
+    /// Current goal.
+    pub goal: Point,
+    /// Previous command (v, w).
+    pub prev_cmd: (Real, Real),
+    /// Steps since the last reset.
+    pub steps: usize,
+    /// Latest lidar ranges (with noise, if any).
+    pub scan: Vec<Real>,
+    /// Lidar noise stream.
+    pub noise_rng: StreamRng,
+}
+
+/// One environment.
+#[derive(Debug, Clone)]
+pub struct NavEnv {
+    world: Arc<World>,
+    robot: DiffDrive,
+    lidar: Lidar,
+    env: EnvConfig,
+    reward: RewardConfig,
+    state: NavState,
+}
+
+impl NavEnv {
+    /// An environment on `world`; call [`NavEnv::reset`] before stepping.
+    pub fn new(
+        world: Arc<World>,
+        robot: DiffDrive,
+        lidar: Lidar,
+        env: EnvConfig,
+        reward: RewardConfig,
+        noise_rng: StreamRng,
+    ) -> Self {
+        let scan = vec![lidar.config.max_range; lidar.beams()];
+        let state = NavState {
+            pose: Pose::new(0.0, 0.0, 0.0),
+            goal: Point::origin(),
+            prev_cmd: (0.0, 0.0),
+            steps: 0,
+            scan,
+            noise_rng,
+        };
+        Self { world, robot, lidar, env, reward, state }
+    }
+
+    /// Starts an episode at `start` with `goal`: the previous command is zero.
+    pub fn reset(&mut self, start: Pose, goal: Point) {
+        self.state.pose = start;
+        self.state.goal = goal;
+        self.state.prev_cmd = (0.0, 0.0);
+        self.state.steps = 0;
+        self.rescan();
+    }
+
+    /// Switches to a new goal without touching pose, command or step count (waypoints).
+    pub fn set_goal(&mut self, goal: Point) {
+        self.state.goal = goal;
+    }
+
+    /// Replaces the world (for example with unseen obstacles), keeping the state.
+    pub fn set_world(&mut self, world: Arc<World>) {
+        self.world = world;
+        self.rescan();
+    }
+
+    fn rescan(&mut self) {
+        self.lidar.scan_into(&self.world, &self.state.pose, &mut self.state.scan);
+        self.lidar.add_noise(&mut self.state.scan, &mut self.state.noise_rng);
+    }
+
+    /// Observation length.
+    pub fn obs_dim(&self) -> usize {
+        obs_dim(self.lidar.beams())
+    }
+
+    /// Current pose.
+    pub fn pose(&self) -> Pose {
+        self.state.pose
+    }
+
+    /// Current goal.
+    pub fn goal(&self) -> Point {
+        self.state.goal
+    }
+
+    /// The world the robot drives and senses.
+    pub fn world(&self) -> &Arc<World> {
+        &self.world
+    }
+
+    /// The robot.
+    pub fn robot(&self) -> &DiffDrive {
+        &self.robot
+    }
+
+    /// Steps since the last reset.
+    pub fn steps(&self) -> usize {
+        self.state.steps
+    }
+
+    /// Latest lidar ranges, m.
+    pub fn scan(&self) -> &[Real] {
+        &self.state.scan
+    }
+
+    /// The mutable state, for checkpoints.
+    pub fn state(&self) -> &NavState {
+        &self.state
+    }
+
+    /// Restores a state saved with [`NavEnv::state`].
+    pub fn restore(&mut self, state: NavState) {
+        self.state = state;
+    }
+
+    /// Distance from the robot to the goal, m.
+    pub fn goal_distance(&self) -> Real {
+        (self.state.goal - self.state.pose.position()).norm()
+    }
+
+    /// Maps an actor output in [-1, 1]^2 to a command (v, w) within the robot's limits.
+    pub fn action_to_command(&self, a: [f32; 2]) -> (Real, Real) {
+        let c = &self.robot.config;
+        let a1 = Real::from(a[0]).clamp(-1.0, 1.0);
+        let a2 = Real::from(a[1]).clamp(-1.0, 1.0);
+        self.robot.clamp((a1 + 1.0) / 2.0 * c.v_max, a2 * c.w_max)
+    }
+
+    /// Writes the observation (see the module docs for the layout) into `out`.
+    pub fn observe(&self, out: &mut [f32]) {
+        let r_max = self.lidar.config.max_range;
+        let n = self.state.scan.len();
+        for (o, r) in out[..n].iter_mut().zip(&self.state.scan) {
+            *o = (2.0 * r / r_max - 1.0) as f32;
+        }
+        let to_goal = self.state.goal - self.state.pose.position();
+        let d = to_goal.norm();
+        let angle = if d > 0.0 { wrap_angle(to_goal.y.atan2(to_goal.x) - self.state.pose.theta) } else { 0.0 };
+        let c = &self.robot.config;
+        out[n] = (2.0 * (d / self.env.distance_scale).min(1.0) - 1.0) as f32;
+        out[n + 1] = (angle / std::f64::consts::PI) as f32;
+        out[n + 2] = (2.0 * self.state.prev_cmd.0 / c.v_max - 1.0) as f32;
+        out[n + 3] = (self.state.prev_cmd.1 / c.w_max) as f32;
+    }
+
+    /// Applies one action for one control period.
+    ///
+    /// Collision is checked exactly on the chord of the step's arc with the robot radius
+    /// enlarged by the arc's sagitta `R (1 - cos(w dt / 2))`, so the check is conservative for
+    /// the true arc (the enlargement is below 0.4 mm at the paper's limits).
+    pub fn step(&mut self, action: [f32; 2]) -> StepResult {
+        let (v, w) = self.action_to_command(action);
+        let before = self.goal_distance();
+        let from = self.state.pose;
+        let to = self.robot.step(from, v, w);
+        let dt = self.robot.config.dt;
+        let sagitta = if w.abs() > 1e-12 { (v / w).abs() * (1.0 - (w * dt / 2.0).cos()) } else { 0.0 };
+        let collided = !self.world.segment_free(&from.position(), &to.position(), self.robot.radius() + sagitta);
+        self.state.pose = to;
+        self.state.prev_cmd = (v, w);
+        self.state.steps += 1;
+        self.rescan();
+        let after = self.goal_distance();
+        let reached = !collided && after <= self.reward.goal_tolerance;
+        let d_min = self.state.scan.iter().copied().fold(Real::INFINITY, Real::min);
+        let facts = StepFacts { d_min, v, w, goal_before: before, goal_after: after, reached, collided };
+        let reward = self.reward.reward(&facts);
+        let outcome = if collided {
+            Outcome::Collision
+        } else if reached {
+            Outcome::Goal
+        } else if self.state.steps >= self.env.max_steps {
+            Outcome::Timeout
+        } else {
+            Outcome::Running
+        };
+        StepResult { reward, terminated: collided || reached, truncated: outcome == Outcome::Timeout, outcome }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lidar::LidarConfig;
+    use crate::robot::RobotConfig;
+    use crate::world::Obstacle;
+
+    fn env(world: World) -> NavEnv {
+        NavEnv::new(
+            Arc::new(world),
+            DiffDrive::new(RobotConfig::default()),
+            Lidar::new(LidarConfig::default()),
+            EnvConfig { max_steps: 50, ..EnvConfig::default() },
+            RewardConfig::default(),
+            crate::rng::stream(0, "test", 0),
+        )
+    }
+
+    #[test]
+    fn observation_layout_and_scaling() {
+        let mut e = env(World::new("open", 10.0, 10.0, vec![]).unwrap());
+        e.reset(Pose::new(5.0, 5.0, 0.0), Point::new(5.0, 7.5));
+        let mut obs = vec![0.0f32; e.obs_dim()];
+        e.observe(&mut obs);
+        assert_eq!(obs.len(), 11);
+        // All beams read the maximum range (walls are 5 m away): 2 * 3 / 3 - 1 = 1.
+        assert!(obs[..7].iter().all(|&o| (o - 1.0).abs() < 1e-6), "{obs:?}");
+        // Distance 2.5 of scale 10: 2 * 0.25 - 1 = -0.5; the goal is 90 degrees left: 0.5.
+        assert!((obs[7] + 0.5).abs() < 1e-6 && (obs[8] - 0.5).abs() < 1e-6, "{obs:?}");
+        // Previous command zero: v reads -1, w reads 0.
+        assert_eq!((obs[9], obs[10]), (-1.0, 0.0));
+        assert_eq!(e.action_to_command([1.0, -1.0]), (0.3, -1.0));
+        assert_eq!(e.action_to_command([-1.0, 0.0]), (0.0, 0.0));
+        assert_eq!(e.action_to_command([5.0, f32::NAN]), (0.3, 0.0));
+    }
+
+    #[test]
+    fn episode_ends_at_goal_collision_and_step_limit() {
+        let wall = Obstacle::Rect { min: [6.0, 0.0], max: [7.0, 10.0] };
+        let mut e = env(World::new("wall", 10.0, 10.0, vec![wall]).unwrap());
+        // Straight at the wall face 1 m ahead: 0.8 m of room once the 0.2 m radius is counted.
+        e.reset(Pose::new(5.0, 5.0, 0.0), Point::new(5.0, 9.0));
+        let mut last = e.step([1.0, 0.0]);
+        let mut n = 1;
+        while last.outcome == Outcome::Running {
+            last = e.step([1.0, 0.0]);
+            n += 1;
+        }
+        assert_eq!(last.outcome, Outcome::Collision);
+        assert!(last.terminated && !last.truncated);
+        assert_eq!(n, 27, "0.8 m of room at 0.03 m per step: the 27th step overlaps");
+        // Goal 0.25 m ahead: two steps of 0.03 m bring it within 0.2 m.
+        e.reset(Pose::new(2.0, 5.0, 0.0), Point::new(2.25, 5.0));
+        assert_eq!(e.step([1.0, 0.0]).outcome, Outcome::Running);
+        let r = e.step([1.0, 0.0]);
+        assert_eq!(r.outcome, Outcome::Goal);
+        assert!(r.terminated && r.reward > 10.0);
+        // Standing still: truncated at the step limit, not terminated.
+        e.reset(Pose::new(2.0, 5.0, 0.0), Point::new(2.0, 8.0));
+        let mut r = e.step([-1.0, 0.0]);
+        for _ in 1..50 {
+            r = e.step([-1.0, 0.0]);
+        }
+        assert_eq!(r.outcome, Outcome::Timeout);
+        assert!(r.truncated && !r.terminated);
+    }
+}

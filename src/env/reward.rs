@@ -1,0 +1,135 @@
+//! The reward: the paper's three shaping terms plus the goal-directed terms a waypoint
+//! follower needs.
+//!
+//! Paper (eq. 2, as MathWorks' model behind it computes it), per step:
+//! `clearance * d_min^2 + speed * v^2 - turn * w^2`, with `d_min` the nearest lidar range (m)
+//! and `(v, w)` the command just applied. Alone these terms teach obstacle avoidance and fast,
+//! straight driving but say nothing about where to go, so we add: `progress` per metre the
+//! distance to the goal shrank this step, `goal_bonus` on arrival, `collision_penalty` on a
+//! crash, and an optional constant `step_penalty`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{self, Validate};
+use crate::error::FieldError;
+
+/// `[reward]`: weights of every term.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RewardConfig {
+    /// Paper: weight of `d_min^2`, the squared nearest lidar range (m^2). Default 0.015.
+    pub clearance: f64,
+    /// Paper: weight of `v^2` (m^2/s^2). Default 2.
+    pub speed: f64,
+    /// Paper: weight of the penalty `w^2` (rad^2/s^2). Default 0.3.
+    pub turn: f64,
+    /// Added: reward per metre of progress toward the goal in one step. Default 10.
+    pub progress: f64,
+    /// Added: one-off reward for reaching the goal. Default 10.
+    pub goal_bonus: f64,
+    /// Added: one-off penalty (subtracted) for a collision. Default 10.
+    pub collision_penalty: f64,
+    /// Added: constant penalty per step, pushing toward short arrival times. Default 0.
+    pub step_penalty: f64,
+    /// The goal counts as reached within this distance of the robot centre, m. Default 0.2.
+    pub goal_tolerance: f64,
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        Self {
+            clearance: 0.015,
+            speed: 2.0,
+            turn: 0.3,
+            progress: 10.0,
+            goal_bonus: 10.0,
+            collision_penalty: 10.0,
+            step_penalty: 0.0,
+            goal_tolerance: 0.2,
+        }
+    }
+}
+
+impl Validate for RewardConfig {
+    fn validate(&self) -> Result<(), FieldError> {
+        for (key, v) in [
+            ("reward.clearance", self.clearance),
+            ("reward.speed", self.speed),
+            ("reward.turn", self.turn),
+            ("reward.progress", self.progress),
+            ("reward.goal_bonus", self.goal_bonus),
+            ("reward.collision_penalty", self.collision_penalty),
+            ("reward.step_penalty", self.step_penalty),
+        ] {
+            config::in_range(key, v, -1e6, 1e6)?;
+        }
+        config::in_range("reward.goal_tolerance", self.goal_tolerance, 1e-3, 100.0)
+    }
+}
+
+/// What happened in one step, as the reward needs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepFacts {
+    /// Nearest lidar range after the step, m.
+    pub d_min: f64,
+    /// Applied linear velocity, m/s.
+    pub v: f64,
+    /// Applied angular velocity, rad/s.
+    pub w: f64,
+    /// Distance to the goal before the step, m.
+    pub goal_before: f64,
+    /// Distance to the goal after the step, m.
+    pub goal_after: f64,
+    /// The robot reached the goal.
+    pub reached: bool,
+    /// The robot collided.
+    pub collided: bool,
+}
+
+impl RewardConfig {
+    /// The paper's three terms alone.
+    pub fn paper_terms(&self, f: &StepFacts) -> f64 {
+        self.clearance * f.d_min * f.d_min + self.speed * f.v * f.v - self.turn * f.w * f.w
+    }
+
+    /// The full reward of one step.
+    pub fn reward(&self, f: &StepFacts) -> f64 {
+        let mut r = self.paper_terms(f) + self.progress * (f.goal_before - f.goal_after) - self.step_penalty;
+        if f.collided {
+            r -= self.collision_penalty;
+        } else if f.reached {
+            r += self.goal_bonus;
+        }
+        r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn facts() -> StepFacts {
+        StepFacts { d_min: 2.0, v: 0.3, w: -0.5, goal_before: 5.0, goal_after: 4.97, reached: false, collided: false }
+    }
+
+    #[test]
+    fn paper_terms_by_hand() {
+        let r = RewardConfig::default();
+        // 0.015 * 4 + 2 * 0.09 - 0.3 * 0.25 = 0.06 + 0.18 - 0.075 = 0.165
+        assert!((r.paper_terms(&facts()) - 0.165).abs() < 1e-12);
+        // plus progress 10 * 0.03 = 0.3
+        assert!((r.reward(&facts()) - 0.465).abs() < 1e-12);
+    }
+
+    #[test]
+    fn goal_and_collision_terms() {
+        let r = RewardConfig::default();
+        let reached = StepFacts { reached: true, ..facts() };
+        assert!((r.reward(&reached) - (0.465 + 10.0)).abs() < 1e-12);
+        // A collision cancels the bonus even if the goal was also touched.
+        let crashed = StepFacts { collided: true, reached: true, ..facts() };
+        assert!((r.reward(&crashed) - (0.465 - 10.0)).abs() < 1e-12);
+        let slow = RewardConfig { step_penalty: 0.05, ..RewardConfig::default() };
+        assert!((slow.reward(&facts()) - 0.415).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,223 @@
+//! `n_envs` environments stepped together, each with its own seed streams, auto-reset.
+//!
+//! The trainer does one batched actor forward per step over [`VecEnv::observations`], then
+//! [`VecEnv::step`]. For each environment the step reports the reward and end flags and
+//! [`VecEnv::next_observations`] holds the observation the step led to (before any reset), which
+//! is what the replay buffer stores; [`VecEnv::observations`] already holds the first
+//! observation of the next episode where one ended.
+
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use super::{EnvConfig, NavEnv, NavState, Outcome, RewardConfig, ScenarioConfig, StepResult};
+use crate::error::{Error, Result};
+use crate::lidar::Lidar;
+use crate::rng::{self, StreamRng};
+use crate::robot::DiffDrive;
+use crate::world::World;
+
+/// What a finished episode looked like.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeSummary {
+    /// Which environment ran it.
+    pub env: usize,
+    /// Which training map (index into the map list).
+    pub map: usize,
+    /// Sum of rewards.
+    pub reward: f64,
+    /// Steps taken.
+    pub length: usize,
+    /// How it ended.
+    pub outcome: Outcome,
+}
+
+/// Per-environment bookkeeping that is not part of [`NavState`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Slot {
+    map: usize,
+    episodes: u64,
+    reward: f64,
+    scenario_rng: StreamRng,
+}
+
+/// The mutable state of a [`VecEnv`], for checkpoints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VecEnvState {
+    envs: Vec<NavState>,
+    slots: Vec<Slot>,
+}
+
+/// Vectorised environments.
+#[derive(Debug, Clone)]
+pub struct VecEnv {
+    worlds: Vec<Arc<World>>,
+    scenario: ScenarioConfig,
+    envs: Vec<NavEnv>,
+    slots: Vec<Slot>,
+    obs_dim: usize,
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+}
+
+impl VecEnv {
+    /// `n_envs` environments over `worlds` (environment `i` starts on map `i % worlds.len()`
+    /// and moves to the next map at every reset), seeded from `seed`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        worlds: Vec<Arc<World>>,
+        robot: DiffDrive,
+        lidar: Lidar,
+        env: EnvConfig,
+        reward: RewardConfig,
+        scenario: ScenarioConfig,
+        n_envs: usize,
+        seed: u64,
+    ) -> Result<Self> {
+        if worlds.is_empty() || n_envs == 0 {
+            return Err(Error::Usage("a VecEnv needs at least one map and one environment".into()));
+        }
+        let noise_seed = lidar.config.noise_seed;
+        let obs_dim = super::obs_dim(lidar.beams());
+        let mut envs = Vec::with_capacity(n_envs);
+        let mut slots = Vec::with_capacity(n_envs);
+        for i in 0..n_envs {
+            let map = i % worlds.len();
+            let noise = rng::stream(noise_seed, "lidar-noise", i as u64);
+            envs.push(NavEnv::new(
+                worlds[map].clone(),
+                robot.clone(),
+                lidar.clone(),
+                env.clone(),
+                reward.clone(),
+                noise,
+            ));
+            slots.push(Slot { map, episodes: 0, reward: 0.0, scenario_rng: rng::stream(seed, "scenario", i as u64) });
+        }
+        let mut v = Self {
+            worlds,
+            scenario,
+            envs,
+            slots,
+            obs_dim,
+            obs: vec![0.0; n_envs * obs_dim],
+            next_obs: vec![0.0; n_envs * obs_dim],
+        };
+        for i in 0..n_envs {
+            v.reset_env(i)?;
+        }
+        Ok(v)
+    }
+
+    /// Draws a new scenario for environment `i` on its current map.
+    fn reset_env(&mut self, i: usize) -> Result<()> {
+        let slot = &mut self.slots[i];
+        let world = &self.worlds[slot.map];
+        let env = &mut self.envs[i];
+        let s = self.scenario.sample(world, env.robot().radius(), &mut slot.scenario_rng)?;
+        if !Arc::ptr_eq(env.world(), world) {
+            env.set_world(world.clone());
+        }
+        env.reset(s.start, s.goal);
+        slot.reward = 0.0;
+        env.observe(&mut self.obs[i * self.obs_dim..(i + 1) * self.obs_dim]);
+        Ok(())
+    }
+
+    /// Number of environments.
+    pub fn len(&self) -> usize {
+        self.envs.len()
+    }
+
+    /// Always false: a VecEnv has at least one environment.
+    pub fn is_empty(&self) -> bool {
+        self.envs.is_empty()
+    }
+
+    /// Observation length of one environment.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Current observations, `[n_envs, obs_dim]` row-major.
+    pub fn observations(&self) -> &[f32] {
+        &self.obs
+    }
+
+    /// Observations the last step led to (before resets), `[n_envs, obs_dim]`.
+    pub fn next_observations(&self) -> &[f32] {
+        &self.next_obs
+    }
+
+    /// The environments (read-only).
+    pub fn envs(&self) -> &[NavEnv] {
+        &self.envs
+    }
+
+    /// Steps every environment with its action (`actions` is `[n_envs, 2]` row-major),
+    /// writes the results into `results` and the finished episodes into `finished`.
+    pub fn step(
+        &mut self,
+        actions: &[f32],
+        results: &mut Vec<StepResult>,
+        finished: &mut Vec<EpisodeSummary>,
+    ) -> Result<()> {
+        if actions.len() != 2 * self.envs.len() {
+            return Err(Error::Usage(format!(
+                "VecEnv::step: {} action values for {} environments",
+                actions.len(),
+                self.envs.len()
+            )));
+        }
+        results.clear();
+        finished.clear();
+        let d = self.obs_dim;
+        for i in 0..self.envs.len() {
+            let r = self.envs[i].step([actions[2 * i], actions[2 * i + 1]]);
+            self.envs[i].observe(&mut self.next_obs[i * d..(i + 1) * d]);
+            let slot = &mut self.slots[i];
+            slot.reward += r.reward;
+            results.push(r);
+            if r.terminated || r.truncated {
+                finished.push(EpisodeSummary {
+                    env: i,
+                    map: slot.map,
+                    reward: slot.reward,
+                    length: self.envs[i].steps(),
+                    outcome: r.outcome,
+                });
+                slot.episodes += 1;
+                slot.map = (slot.map + 1) % self.worlds.len();
+                self.reset_env(i)?;
+            } else {
+                self.obs[i * d..(i + 1) * d].copy_from_slice(&self.next_obs[i * d..(i + 1) * d]);
+            }
+        }
+        Ok(())
+    }
+
+    /// The mutable state, for checkpoints.
+    pub fn state(&self) -> VecEnvState {
+        VecEnvState { envs: self.envs.iter().map(|e| e.state().clone()).collect(), slots: self.slots.clone() }
+    }
+
+    /// Restores a state saved by [`VecEnv::state`] into a VecEnv built with the same config.
+    pub fn restore(&mut self, state: VecEnvState) -> Result<()> {
+        if state.envs.len() != self.envs.len() || state.slots.iter().any(|s| s.map >= self.worlds.len()) {
+            return Err(Error::Usage(format!(
+                "saved environment state has {} environments for this config's {}, or names a map that is not configured",
+                state.envs.len(),
+                self.envs.len()
+            )));
+        }
+        for (i, (env, s)) in state.envs.into_iter().zip(state.slots).enumerate() {
+            let world = self.worlds[s.map].clone();
+            self.envs[i].set_world(world);
+            self.envs[i].restore(env);
+            self.slots[i] = s;
+            let d = self.obs_dim;
+            self.envs[i].observe(&mut self.obs[i * d..(i + 1) * d]);
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,53 @@
+//! The experiment file: the shipped one loads; bad files name the file, the key and the fix.
+
+use std::path::Path;
+
+use prm_ddpg::config::ExperimentConfig;
+
+fn load_text(text: &str) -> String {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("exp.toml");
+    std::fs::write(&p, text).unwrap();
+    match ExperimentConfig::load(&p) {
+        Ok(_) => String::new(),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn shipped_config_loads_and_resolves_maps() {
+    let path = Path::new("configs/ddpg.toml");
+    let cfg = ExperimentConfig::load(path).unwrap();
+    assert_eq!(cfg.lidar.beams, 7);
+    let maps = cfg.train_map_paths(path);
+    assert_eq!(maps, vec![Path::new("configs/maps/fe.toml").to_path_buf()]);
+    assert!(prm_ddpg::maps::load_map(&maps[0]).is_ok());
+    // Every key is optional: an empty file is the defaults.
+    assert_eq!(load_text(""), "");
+}
+
+#[test]
+fn bad_values_name_file_key_and_range() {
+    let e = load_text("[lidar]\nbeams = 0\n");
+    assert!(e.contains("exp.toml") && e.contains("lidar.beams = 0: must be at least 1"), "{e}");
+    let e = load_text("[lidar]\nmin_range = 3.0\nmax_range = 2.0\n");
+    assert!(e.contains("lidar.max_range = 2: must be greater than lidar.min_range"), "{e}");
+    let e = load_text("[robot]\nradius = -1\n");
+    assert!(e.contains("robot.radius = -1"), "{e}");
+    let e = load_text("[scenario]\nmin_distance = 5\nmax_distance = 2\n");
+    assert!(e.contains("scenario.max_distance"), "{e}");
+    let e = load_text("[map]\ntrain = []\n");
+    assert!(e.contains("map.train"), "{e}");
+}
+
+#[test]
+fn unknown_keys_and_syntax_errors_are_refused() {
+    let e = load_text("[lidar]\nbeam = 7\n");
+    assert!(e.contains("exp.toml") && e.contains("unknown field `beam`"), "{e}");
+    let e = load_text("[lidr]\n");
+    assert!(e.contains("unknown field `lidr`"), "{e}");
+    let e = load_text("seed = \n");
+    assert!(e.contains("line 1"), "{e}");
+    let e = load_text("[robot]\nradius = \"big\"\n");
+    assert!(e.contains("radius"), "{e}");
+}
