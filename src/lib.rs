@@ -15,6 +15,7 @@ pub mod geometry;
 pub mod lidar;
 pub mod maps;
 pub mod plot;
+pub mod rl;
 pub mod robot;
 pub mod world;
 

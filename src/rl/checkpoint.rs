@@ -1,0 +1,424 @@
+//! Checkpoints: a container of named, checksummed parts, and the agent's parts in it.
+//!
+//! # The container ([`Bundle`])
+//!
+//! One file holds any number of named byte parts, so the trainer can put its own state (RNG
+//! states, counters, replay buffer, noise) next to the agent's in one self-describing unit and
+//! write it atomically ([`write_atomic`]: temporary file in the same directory, `fsync`,
+//! rename). Layout, all integers little endian:
+//!
+//! ```text
+//! magic        16 bytes  "PRMDDPG-BUNDLE\0\0"
+//! version      u32       BUNDLE_VERSION
+//! part count   u32
+//! per part:    u16 name length, name (UTF-8), u64 payload length, u32 CRC-32 of the payload
+//! header CRC   u32       CRC-32 of every byte above
+//! payloads     concatenated in table order; the file ends exactly after the last one
+//! ```
+//!
+//! Reading checks the magic, the version, the header checksum, that the payload lengths add
+//! up to the file's length (a truncated or padded file is refused) and every payload's CRC-32,
+//! and names the file and the part in its [`Error::Checkpoint`].
+//!
+//! # The agent's parts
+//!
+//! | part | content |
+//! |---|---|
+//! | `agent.meta` | JSON: [`AGENT_FORMAT_VERSION`], network shape, critic count, update count, target-noise RNG position |
+//! | `agent.actor`, `agent.actor_target` | Burn module records (burnpack) |
+//! | `agent.critics`, `agent.critic_targets` | Burn module records of the critic list |
+//! | `agent.actor_optim`, `agent.critic_optim` | Burn Adam records (burnpack), keyed by parameter id |
+//!
+//! Loading builds a fresh agent from the caller's config, refuses a checkpoint whose shape
+//! (observation length, hidden widths, critic count) differs, then loads every record. The
+//! module records restore the saved parameter ids, so the Adam states line up again and the
+//! next update is bit-identical to the one the saved agent would have made.
+
+use std::io::Write;
+use std::path::Path;
+
+use burn::module::Module;
+use burn::store::ModuleRecord;
+use burn::tensor::Bytes;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::rl::config::AgentConfig;
+use crate::rl::ddpg::Agent;
+use crate::rl::networks::NetworkShape;
+
+/// Magic bytes opening a bundle file.
+const MAGIC: &[u8; 16] = b"PRMDDPG-BUNDLE\0\0";
+/// Version of the container layout.
+pub const BUNDLE_VERSION: u32 = 1;
+/// Version of the agent's parts (bump when their meaning changes).
+pub const AGENT_FORMAT_VERSION: u32 = 1;
+
+/// CRC-32 (IEEE 802.3, the one of zip and PNG) lookup table.
+const CRC_TABLE: [u32; 256] = {
+    let mut table = [0u32; 256];
+    let mut i = 0;
+    while i < 256 {
+        let mut c = i as u32;
+        let mut k = 0;
+        while k < 8 {
+            c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+            k += 1;
+        }
+        table[i] = c;
+        i += 1;
+    }
+    table
+};
+
+/// CRC-32 (IEEE) of `bytes`; `crc32(b"123456789") == 0xCBF4_3926`.
+pub fn crc32(bytes: &[u8]) -> u32 {
+    let mut c = !0u32;
+    for &b in bytes {
+        c = CRC_TABLE[((c ^ u32::from(b)) & 0xFF) as usize] ^ (c >> 8);
+    }
+    !c
+}
+
+/// Named byte parts, kept in insertion order.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Bundle {
+    parts: Vec<(String, Vec<u8>)>,
+}
+
+impl Bundle {
+    /// An empty bundle.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds or replaces the part `name`.
+    pub fn insert(&mut self, name: impl Into<String>, bytes: Vec<u8>) {
+        let name = name.into();
+        match self.parts.iter_mut().find(|(n, _)| *n == name) {
+            Some(slot) => slot.1 = bytes,
+            None => self.parts.push((name, bytes)),
+        }
+    }
+
+    /// The part `name`, if present.
+    pub fn get(&self, name: &str) -> Option<&[u8]> {
+        self.parts.iter().find(|(n, _)| n == name).map(|(_, b)| b.as_slice())
+    }
+
+    /// The part `name`, or an error naming `origin` and the missing part.
+    pub fn require(&self, name: &str, origin: &Path) -> Result<&[u8]> {
+        self.get(name).ok_or_else(|| {
+            Error::checkpoint(origin, format!("part `{name}` is missing (parts present: {:?})", self.names()))
+        })
+    }
+
+    /// Part names in order.
+    pub fn names(&self) -> Vec<&str> {
+        self.parts.iter().map(|(n, _)| n.as_str()).collect()
+    }
+
+    /// The container bytes (layout in the module docs).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut head = Vec::new();
+        head.extend_from_slice(MAGIC);
+        head.extend_from_slice(&BUNDLE_VERSION.to_le_bytes());
+        head.extend_from_slice(&(self.parts.len() as u32).to_le_bytes());
+        for (name, bytes) in &self.parts {
+            head.extend_from_slice(&(name.len() as u16).to_le_bytes());
+            head.extend_from_slice(name.as_bytes());
+            head.extend_from_slice(&(bytes.len() as u64).to_le_bytes());
+            head.extend_from_slice(&crc32(bytes).to_le_bytes());
+        }
+        let head_crc = crc32(&head);
+        head.extend_from_slice(&head_crc.to_le_bytes());
+        let total: usize = self.parts.iter().map(|(_, b)| b.len()).sum();
+        head.reserve(total);
+        for (_, bytes) in &self.parts {
+            head.extend_from_slice(bytes);
+        }
+        head
+    }
+
+    /// Parses container bytes, checking every length and checksum. `origin` names the file in
+    /// errors.
+    pub fn from_bytes(bytes: &[u8], origin: &Path) -> Result<Self> {
+        let bad = |msg: String| Error::checkpoint(origin, msg);
+        let mut r = Reader { bytes, pos: 0 };
+        let truncated = || bad("the file ends inside its header: it is truncated or not a checkpoint".into());
+        if r.take(16).ok_or_else(truncated)? != MAGIC {
+            return Err(bad("not a prm-ddpg checkpoint (bad magic bytes)".into()));
+        }
+        let version = r.u32().ok_or_else(truncated)?;
+        if version != BUNDLE_VERSION {
+            return Err(bad(format!(
+                "checkpoint container version {version}, this build reads version {BUNDLE_VERSION}"
+            )));
+        }
+        let count = r.u32().ok_or_else(truncated)? as usize;
+        let mut table = Vec::with_capacity(count.min(1024));
+        for _ in 0..count {
+            let name_len = r.u16().ok_or_else(truncated)? as usize;
+            let name = r.take(name_len).ok_or_else(truncated)?;
+            let len = r.u64().ok_or_else(truncated)?;
+            let crc = r.u32().ok_or_else(truncated)?;
+            table.push((name, len, crc));
+        }
+        let head_end = r.pos;
+        let head_crc = r.u32().ok_or_else(truncated)?;
+        if crc32(&bytes[..head_end]) != head_crc {
+            return Err(bad("the part table is damaged (header checksum mismatch)".into()));
+        }
+        let payload = (bytes.len() - r.pos) as u64;
+        let declared: u64 = table.iter().map(|t| t.1).sum();
+        if payload != declared {
+            return Err(bad(format!(
+                "{payload} bytes of parts after the header, the table declares {declared}: the file is \
+                 {}",
+                if payload < declared { "truncated" } else { "longer than written (damaged)" }
+            )));
+        }
+        let mut parts = Vec::with_capacity(table.len());
+        for (name, len, crc) in table {
+            let name = String::from_utf8(name.to_vec()).map_err(|_| bad("a part name is not UTF-8".into()))?;
+            let data = r.take(len as usize).ok_or_else(truncated)?;
+            let actual = crc32(data);
+            if actual != crc {
+                return Err(bad(format!("part `{name}` is damaged (CRC-32 {actual:08x}, expected {crc:08x})")));
+            }
+            parts.push((name, data.to_vec()));
+        }
+        Ok(Self { parts })
+    }
+
+    /// Writes the bundle to `path` atomically (see [`write_atomic`]).
+    pub fn write(&self, path: &Path) -> Result<()> {
+        write_atomic(path, &self.to_bytes())
+    }
+
+    /// Reads and checks the bundle at `path`.
+    pub fn read(path: &Path) -> Result<Self> {
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, "cannot read checkpoint", e))?;
+        Self::from_bytes(&bytes, path)
+    }
+}
+
+/// A cursor over bytes; `None` past the end.
+struct Reader<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize) -> Option<&'a [u8]> {
+        let end = self.pos.checked_add(n)?;
+        let out = self.bytes.get(self.pos..end)?;
+        self.pos = end;
+        Some(out)
+    }
+    fn u16(&mut self) -> Option<u16> {
+        self.take(2).map(|b| u16::from_le_bytes([b[0], b[1]]))
+    }
+    fn u32(&mut self) -> Option<u32> {
+        self.take(4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    }
+    fn u64(&mut self) -> Option<u64> {
+        let b = self.take(8)?;
+        let mut a = [0u8; 8];
+        a.copy_from_slice(b);
+        Some(u64::from_le_bytes(a))
+    }
+}
+
+/// Writes `bytes` to `path` so that a crash leaves either the old file or the new one: write
+/// a temporary file in the same directory, `fsync` it, rename it over `path`, `fsync` the
+/// directory (where the platform allows).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(format!(".{file_name}.tmp-{}", std::process::id()));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, "cannot create", e))?;
+        f.write_all(bytes).map_err(|e| Error::io(&tmp, "cannot write", e))?;
+        f.sync_all().map_err(|e| Error::io(&tmp, "cannot flush", e))?;
+        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, "cannot rename the temporary file to", e))
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result?;
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+/// The agent's `agent.meta` part.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct AgentMeta {
+    format_version: u32,
+    shape: NetworkShape,
+    n_critics: usize,
+    updates: u64,
+    /// Target-noise RNG: seed (hex), stream, word position (decimal string: JSON has no u128).
+    rng_seed: String,
+    rng_stream: u64,
+    rng_word_pos: String,
+}
+
+fn module_bytes<M: Module>(m: &M, name: &str) -> Result<Vec<u8>> {
+    m.clone()
+        .into_record()
+        .into_bytes()
+        .map(|b| b.to_vec())
+        .map_err(|e| Error::Usage(format!("cannot serialise `{name}`: {e}")))
+}
+
+fn load_module<M: Module>(m: M, bundle: &Bundle, name: &str, origin: &Path) -> Result<M> {
+    let bytes = bundle.require(name, origin)?;
+    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes.to_vec()))
+        .map_err(|e| Error::checkpoint(origin, format!("part `{name}`: {e}")))?;
+    m.try_load_record(record)
+        .map_err(|e| Error::checkpoint(origin, format!("part `{name}` does not fit the network: {e}")))
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn unhex32(s: &str) -> Option<[u8; 32]> {
+    let mut out = [0u8; 32];
+    if s.len() != 64 {
+        return None;
+    }
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = u8::from_str_radix(s.get(2 * i..2 * i + 2)?, 16).ok()?;
+    }
+    Some(out)
+}
+
+impl Agent {
+    /// Adds the agent's parts (see the module docs) to `bundle`.
+    pub fn save_parts(&self, bundle: &mut Bundle) -> Result<()> {
+        let meta = AgentMeta {
+            format_version: AGENT_FORMAT_VERSION,
+            shape: self.shape,
+            n_critics: self.critics.len(),
+            updates: self.updates,
+            rng_seed: hex(&self.target_rng.get_seed()),
+            rng_stream: self.target_rng.get_stream(),
+            rng_word_pos: self.target_rng.get_word_pos().to_string(),
+        };
+        let meta = serde_json::to_vec_pretty(&meta).map_err(|e| Error::Usage(format!("agent.meta: {e}")))?;
+        bundle.insert("agent.meta", meta);
+        bundle.insert("agent.actor", module_bytes(&self.actor, "agent.actor")?);
+        bundle.insert("agent.actor_target", module_bytes(&self.actor_target, "agent.actor_target")?);
+        bundle.insert("agent.critics", module_bytes(&self.critics, "agent.critics")?);
+        bundle.insert("agent.critic_targets", module_bytes(&self.critic_targets, "agent.critic_targets")?);
+        let optim = |o: &burn::optim::ModuleOptimizer, name: &str| {
+            o.into_bytes().map(|b| b.to_vec()).map_err(|e| Error::Usage(format!("cannot serialise `{name}`: {e}")))
+        };
+        bundle.insert("agent.actor_optim", optim(&self.actor_optim, "agent.actor_optim")?);
+        bundle.insert("agent.critic_optim", optim(&self.critic_optim, "agent.critic_optim")?);
+        Ok(())
+    }
+
+    /// Rebuilds an agent from the parts in `bundle`, for observations of `obs_dim` values and
+    /// the hyperparameters of `cfg` (its network sizes must match the checkpoint's). `origin`
+    /// names the file in errors.
+    pub fn load_parts(obs_dim: usize, cfg: &AgentConfig, bundle: &Bundle, origin: &Path) -> Result<Self> {
+        let bad = |msg: String| Error::checkpoint(origin, msg);
+        let meta: AgentMeta = serde_json::from_slice(bundle.require("agent.meta", origin)?)
+            .map_err(|e| bad(format!("part `agent.meta` is not valid: {e}")))?;
+        if meta.format_version != AGENT_FORMAT_VERSION {
+            return Err(bad(format!(
+                "agent format version {}, this build reads version {AGENT_FORMAT_VERSION}",
+                meta.format_version
+            )));
+        }
+        let mut agent = Agent::new(obs_dim, cfg, 0)?;
+        if meta.shape != agent.shape || meta.n_critics != agent.critics.len() {
+            let s = &meta.shape;
+            return Err(bad(format!(
+                "the checkpoint's networks (obs_dim {}, actor_hidden {:?}, critic_hidden {:?}, {} \
+                 critic(s)) differ from the configured ones (obs_dim {obs_dim}, actor_hidden {:?}, \
+                 critic_hidden {:?}, {} critic(s)): use the config and lidar beams it was trained with",
+                s.obs_dim,
+                s.actor_hidden,
+                s.critic_hidden,
+                meta.n_critics,
+                cfg.actor_hidden,
+                cfg.critic_hidden,
+                cfg.n_critics
+            )));
+        }
+        agent.actor = load_module(agent.actor, bundle, "agent.actor", origin)?;
+        agent.actor_target = load_module(agent.actor_target, bundle, "agent.actor_target", origin)?;
+        agent.critics = load_module(agent.critics, bundle, "agent.critics", origin)?;
+        agent.critic_targets = load_module(agent.critic_targets, bundle, "agent.critic_targets", origin)?;
+        agent.actor_infer = agent.actor.valid();
+        let optim = |o: burn::optim::ModuleOptimizer, name: &str| -> Result<burn::optim::ModuleOptimizer> {
+            let bytes = bundle.require(name, origin)?;
+            o.from_bytes(Bytes::from_bytes_vec(bytes.to_vec())).map_err(|e| bad(format!("part `{name}`: {e}")))
+        };
+        agent.actor_optim = optim(agent.actor_optim, "agent.actor_optim")?;
+        agent.critic_optim = optim(agent.critic_optim, "agent.critic_optim")?;
+        agent.updates = meta.updates;
+        let seed = unhex32(&meta.rng_seed).ok_or_else(|| bad("agent.meta: rng_seed is not 64 hex digits".into()))?;
+        let word_pos: u128 =
+            meta.rng_word_pos.parse().map_err(|_| bad("agent.meta: rng_word_pos is not a number".into()))?;
+        use rand::SeedableRng;
+        agent.target_rng = rand_chacha::ChaCha8Rng::from_seed(seed);
+        agent.target_rng.set_stream(meta.rng_stream);
+        agent.target_rng.set_word_pos(word_pos);
+        Ok(agent)
+    }
+
+    /// Saves the agent alone to `path` (a [`Bundle`] of its parts), atomically.
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let mut bundle = Bundle::new();
+        self.save_parts(&mut bundle)?;
+        bundle.write(path)
+    }
+
+    /// Loads an agent saved with [`save`](Self::save) (or any bundle holding its parts).
+    pub fn load(path: &Path, obs_dim: usize, cfg: &AgentConfig) -> Result<Self> {
+        let bundle = Bundle::read(path)?;
+        Self::load_parts(obs_dim, cfg, &bundle, path)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn crc32_check_value() {
+        assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
+    }
+
+    #[test]
+    fn bundle_round_trip_and_damage() {
+        let origin = Path::new("run/checkpoint.bin");
+        let mut b = Bundle::new();
+        b.insert("a", vec![1, 2, 3]);
+        b.insert("trainer.rng", b"xyz".to_vec());
+        b.insert("a", vec![4, 5]);
+        assert_eq!(b.names(), ["a", "trainer.rng"]);
+        let bytes = b.to_bytes();
+        assert_eq!(Bundle::from_bytes(&bytes, origin).unwrap(), b);
+        for cut in [1, 3, bytes.len() - 10] {
+            let err = Bundle::from_bytes(&bytes[..bytes.len() - cut], origin).unwrap_err();
+            assert!(err.to_string().contains("run/checkpoint.bin"), "{err}");
+        }
+        let mut flipped = bytes.clone();
+        let last = flipped.len() - 1;
+        flipped[last] ^= 0x40;
+        let err = Bundle::from_bytes(&flipped, origin).unwrap_err().to_string();
+        assert!(err.contains("`trainer.rng` is damaged"), "{err}");
+        assert!(b.require("nope", origin).is_err());
+    }
+}
