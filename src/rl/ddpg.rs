@@ -371,3 +371,217 @@ pub fn soft_update<M: Module>(target: M, online: &M, tau: f64) -> M {
     online.visit(&mut Collect { tau, scaled: &mut scaled });
     target.map(&mut Blend { keep: 1.0 - tau, scaled })
 }
+
+/// Helpers shared by the learner's and the checkpoint's tests.
+#[cfg(test)]
+pub(crate) mod test_util {
+    use super::*;
+    use burn::module::ModuleVisitor;
+
+    /// Every float parameter of `m`, flattened in visiting order.
+    pub fn params<M: Module>(m: &M) -> Vec<f32> {
+        struct Flat(Vec<f32>);
+        impl ModuleVisitor for Flat {
+            fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+                self.0.extend(host(param.val()).unwrap());
+            }
+        }
+        let mut f = Flat(Vec::new());
+        m.visit(&mut f);
+        f.0
+    }
+
+    /// A snapshot of all four network sets of an agent.
+    pub fn snapshot(a: &Agent) -> [Vec<f32>; 4] {
+        [params(&a.actor), params(&a.critics), params(&a.actor_target), params(&a.critic_targets)]
+    }
+
+    /// A random batch of `n` transitions (observations in [-1, 1], some terminated/truncated).
+    pub fn random_batch(n: usize, obs_dim: usize, seed: u64) -> Batch {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut v = |k: usize| (0..k).map(|_| rng.random_range(-1.0f32..1.0)).collect::<Vec<_>>();
+        let obs = v(n * obs_dim);
+        let next_obs = v(n * obs_dim);
+        let action = v(n * ACTION_DIM);
+        let reward = v(n);
+        let terminated = (0..n).map(|i| f32::from(u8::from(i % 7 == 0))).collect();
+        let truncated = (0..n).map(|i| f32::from(u8::from(i % 7 == 3))).collect();
+        Batch { len: n, obs, action, reward, next_obs, terminated, truncated }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::test_util::*;
+    use super::*;
+    use crate::rl::config::InitKind;
+    use burn::nn::Linear;
+
+    const OBS: usize = 11;
+
+    fn agent(cfg: &AgentConfig, seed: u64) -> Agent {
+        Agent::new(OBS, cfg, seed).unwrap()
+    }
+
+    #[test]
+    fn critic_step_leaves_the_actor_alone_and_actor_step_the_critic() {
+        let mut a = agent(&AgentConfig::default(), 1);
+        let b = random_batch(32, OBS, 2);
+        let [actor0, critic0, at0, ct0] = snapshot(&a);
+        a.critic_step(&b).unwrap();
+        let [actor1, critic1, at1, ct1] = snapshot(&a);
+        assert_eq!(actor1, actor0, "critic step changed the actor");
+        assert_ne!(critic1, critic0, "critic step did not change the critic");
+        assert_eq!((&at1, &ct1), (&at0, &ct0), "critic step touched a target");
+        a.actor_step(&b).unwrap();
+        let [actor2, critic2, at2, ct2] = snapshot(&a);
+        assert_ne!(actor2, actor1, "actor step did not change the actor");
+        assert_eq!(critic2, critic1, "actor step changed the critic");
+        assert_eq!((&at2, &ct2), (&at0, &ct0), "actor step touched a target");
+    }
+
+    #[test]
+    fn every_update_changes_every_network() {
+        // BURN-NOTES trap 1: gradients from a non-autodiff copy are silently empty.
+        let mut a = agent(&AgentConfig::default(), 3);
+        for k in 0..3 {
+            let before = snapshot(&a);
+            let stats = a.update(&random_batch(64, OBS, 10 + k)).unwrap();
+            let after = snapshot(&a);
+            for (i, (x, y)) in before.iter().zip(&after).enumerate() {
+                assert_ne!(x, y, "update {k}: network set {i} unchanged");
+            }
+            assert!(stats.critic_loss.is_finite() && stats.actor_loss.is_some());
+        }
+        assert_eq!(a.updates(), 3);
+    }
+
+    #[test]
+    fn td3_delays_the_actor_and_uses_two_critics() {
+        let mut a = agent(&AgentConfig::default().td3(), 4);
+        assert_eq!(a.critics().len(), 2);
+        let b = random_batch(16, OBS, 5);
+        let [actor0, _, at0, _] = snapshot(&a);
+        assert_eq!(a.update(&b).unwrap().actor_loss, None);
+        let [actor1, _, at1, _] = snapshot(&a);
+        assert_eq!((&actor1, &at1), (&actor0, &at0), "delayed update moved the actor or its target");
+        assert!(a.update(&b).unwrap().actor_loss.is_some());
+        assert_ne!(snapshot(&a)[0], actor0);
+        // Target smoothing draws noise: the same batch gives different targets twice.
+        assert_ne!(a.targets(&b).unwrap(), a.targets(&b).unwrap());
+    }
+
+    #[test]
+    fn soft_update_matches_eqs_8_and_9_on_known_tensors() {
+        let device = Device::flex();
+        let make = |w: [f32; 6], bias: [f32; 3], ids: Option<(ParamId, ParamId)>| {
+            let (wid, bid) = ids.unwrap_or_else(|| (ParamId::new(), ParamId::new()));
+            let w = Tensor::<2>::from_data(TensorData::new(w.to_vec(), [2, 3]), &device);
+            let b = Tensor::<1>::from_data(TensorData::new(bias.to_vec(), [3]), &device);
+            Linear { weight: Param::initialized(wid, w), bias: Some(Param::initialized(bid, b)) }
+        };
+        let online = make([1.0, 2.0, 3.0, 4.0, 5.0, 6.0], [-1.0, 0.0, 1.0], None);
+        let ids = (online.weight.id, online.bias.as_ref().map(|b| b.id).unwrap());
+        let target = make([10.0, 10.0, 10.0, 0.0, 0.0, 0.0], [2.0, 2.0, 2.0], Some(ids));
+        let tau = 0.25f32;
+        let out = params(&soft_update(target, &online, f64::from(tau)));
+        let t = [10.0f32, 10.0, 10.0, 0.0, 0.0, 0.0, 2.0, 2.0, 2.0];
+        let w = [1.0f32, 2.0, 3.0, 4.0, 5.0, 6.0, -1.0, 0.0, 1.0];
+        let expected: Vec<f32> = t.iter().zip(&w).map(|(t, w)| (1.0 - tau) * t + tau * w).collect();
+        assert_eq!(out, expected);
+
+        // The agent's own targets after an update: (1 - tau) w_t + tau w, w the stepped weights.
+        let mut a = agent(&AgentConfig { tau: 0.1, ..AgentConfig::default() }, 6);
+        let b = random_batch(16, OBS, 7);
+        a.critic_step(&b).unwrap();
+        a.actor_step(&b).unwrap();
+        let [actor, critic, at0, ct0] = snapshot(&a);
+        a.soft_update_targets();
+        let [_, _, at1, ct1] = snapshot(&a);
+        for (w, t0, t1) in [(&actor, &at0, &at1), (&critic, &ct0, &ct1)] {
+            for ((w, t0), t1) in w.iter().zip(t0).zip(t1) {
+                let e = 0.9 * t0 + 0.1 * w;
+                assert!((e - t1).abs() <= 1e-6 * (1.0 + e.abs()), "{t1} vs {e}");
+            }
+        }
+    }
+
+    /// `x W + b` on the host, `W` stored `[d_in, d_out]` as Burn does.
+    fn lin(x: &[f32], l: &Linear) -> Vec<f32> {
+        let [d_in, d_out] = l.weight.val().dims();
+        let w = host(l.weight.val()).unwrap();
+        let b = host(l.bias.as_ref().unwrap().val()).unwrap();
+        (0..d_out).map(|j| b[j] + (0..d_in).map(|i| x[i] * w[i * d_out + j]).sum::<f32>()).collect()
+    }
+
+    fn relu_v(v: Vec<f32>) -> Vec<f32> {
+        v.into_iter().map(|x| x.max(0.0)).collect()
+    }
+
+    #[test]
+    fn target_equals_eq_3_on_a_hand_made_batch() {
+        let cfg = AgentConfig { gamma: 0.9, init: InitKind::Glorot, ..AgentConfig::default() };
+        let mut a = agent(&cfg, 8);
+        // Three transitions: plain, terminated, truncated (which must bootstrap).
+        let mut b = random_batch(3, OBS, 9);
+        b.reward = vec![1.0, -2.0, 0.5];
+        b.terminated = vec![0.0, 1.0, 0.0];
+        b.truncated = vec![0.0, 0.0, 1.0];
+        let y = a.targets(&b).unwrap();
+        for i in 0..3 {
+            let s = &b.next_obs[i * OBS..(i + 1) * OBS];
+            let at = &a.actor_target;
+            let mu: Vec<f32> =
+                lin(&relu_v(lin(&relu_v(lin(s, &at.fc1)), &at.fc2)), &at.out).into_iter().map(f32::tanh).collect();
+            let c = &a.critic_targets[0];
+            let hs = lin(&relu_v(lin(s, &c.state_fc1)), &c.state_fc2);
+            let ha = lin(&mu, &c.action_fc);
+            let joint: Vec<f32> = hs.iter().zip(&ha).map(|(x, y)| (x + y).max(0.0)).collect();
+            let q = lin(&joint, &c.out)[0];
+            let expected = b.reward[i] + 0.9 * (1.0 - b.terminated[i]) * q;
+            assert!((y[i] - expected).abs() < 1e-5, "row {i}: {} vs {expected}", y[i]);
+        }
+        assert_eq!(y[1], -2.0, "a terminated transition has no future value");
+    }
+
+    #[test]
+    fn nan_loss_is_a_numerical_error_and_steps_nothing() {
+        let mut a = agent(&AgentConfig::default(), 11);
+        let mut b = random_batch(8, OBS, 12);
+        b.reward[3] = f32::NAN;
+        let before = snapshot(&a);
+        assert!(matches!(a.update(&b), Err(Error::Numerical(_))));
+        assert_eq!(snapshot(&a), before);
+        b.reward.pop();
+        assert!(matches!(a.update(&b), Err(Error::Usage(_))), "a short batch is refused");
+    }
+
+    #[test]
+    fn act_is_batched_bounded_and_checked() {
+        let a = agent(&AgentConfig::default(), 13);
+        let b = random_batch(64, OBS, 14);
+        for n in [1, 16, 64] {
+            let act = a.act(&b.obs[..n * OBS], n).unwrap();
+            assert_eq!(act.len(), 2 * n);
+            assert!(act.iter().all(|v| (-1.0..=1.0).contains(v)));
+        }
+        // Row 0 alone equals row 0 of the batch.
+        assert_eq!(a.act(&b.obs[..OBS], 1).unwrap()[..], a.act(&b.obs, 64).unwrap()[..2]);
+        assert!(a.act(&b.obs[..OBS + 1], 1).is_err());
+        assert!(a.act(&[], 0).unwrap().is_empty());
+    }
+
+    #[test]
+    fn same_seed_same_run_on_both_backends() {
+        for backend in [BackendKind::Flex, BackendKind::Ndarray] {
+            let cfg = AgentConfig { backend, ..AgentConfig::default() };
+            let (mut a, mut b) = (agent(&cfg, 21), agent(&cfg, 21));
+            for k in 0..3 {
+                let batch = random_batch(32, OBS, 30 + k);
+                assert_eq!(a.update(&batch).unwrap(), b.update(&batch).unwrap());
+            }
+            assert_eq!(snapshot(&a), snapshot(&b), "{backend:?}");
+            assert_ne!(snapshot(&a)[0], snapshot(&agent(&cfg, 22))[0], "another seed, other weights");
+        }
+    }
+}
