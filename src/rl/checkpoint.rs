@@ -422,3 +422,89 @@ mod tests {
         assert!(b.require("nope", origin).is_err());
     }
 }
+
+#[cfg(test)]
+mod agent_tests {
+    use super::*;
+    use crate::rl::ddpg::test_util::{random_batch, snapshot};
+
+    const OBS: usize = 11;
+
+    /// Trains `a` for a few updates so the Adam states and targets are not at their start.
+    fn warm(a: &mut Agent) {
+        for k in 0..4 {
+            a.update(&random_batch(32, OBS, 100 + k)).unwrap();
+        }
+    }
+
+    #[test]
+    fn save_then_load_gives_a_bit_identical_next_update() {
+        let dir = tempfile::tempdir().unwrap();
+        for cfg in [AgentConfig::default(), AgentConfig::default().td3()] {
+            let mut a = Agent::new(OBS, &cfg, 5).unwrap();
+            warm(&mut a);
+            let path = dir.path().join("agent.ckpt");
+            a.save(&path).unwrap();
+            let mut b = Agent::load(&path, OBS, &cfg).unwrap();
+            assert_eq!(snapshot(&a), snapshot(&b));
+            assert_eq!(b.updates(), a.updates());
+            let before = snapshot(&a);
+            for k in 0..2 {
+                let batch = random_batch(32, OBS, 200 + k);
+                assert_eq!(a.update(&batch).unwrap(), b.update(&batch).unwrap());
+            }
+            let (after_a, after_b) = (snapshot(&a), snapshot(&b));
+            assert_eq!(after_a, after_b, "next updates differ after a reload");
+            assert!(before.iter().zip(&after_b).all(|(x, y)| x != y), "the loaded agent did not learn");
+        }
+    }
+
+    #[test]
+    fn refuses_other_shapes_and_damaged_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = AgentConfig::default();
+        let a = Agent::new(OBS, &cfg, 1).unwrap();
+        let path = dir.path().join("agent.ckpt");
+        a.save(&path).unwrap();
+        let msg = |r: Result<Agent>| match r {
+            Err(e @ Error::Checkpoint { .. }) => e.to_string(),
+            Err(e) => panic!("wrong error kind: {e}"),
+            Ok(_) => panic!("a bad checkpoint was accepted"),
+        };
+        let m = msg(Agent::load(&path, OBS + 1, &cfg));
+        assert!(m.contains("agent.ckpt") && m.contains("obs_dim 11") && m.contains("obs_dim 12"), "{m}");
+        let m = msg(Agent::load(&path, OBS, &AgentConfig { critic_hidden: [64, 32], ..cfg.clone() }));
+        assert!(m.contains("critic_hidden"), "{m}");
+        assert!(msg(Agent::load(&path, OBS, &cfg.clone().td3())).contains("critic(s)"));
+
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() * 2 / 3]).unwrap();
+        let m = msg(Agent::load(&path, OBS, &cfg));
+        assert!(m.contains("truncated"), "{m}");
+        let mut damaged = bytes.clone();
+        let k = damaged.len() - 100;
+        damaged[k] ^= 1;
+        std::fs::write(&path, &damaged).unwrap();
+        assert!(msg(Agent::load(&path, OBS, &cfg)).contains("is damaged"));
+        // A bundle without the agent's parts names the missing one.
+        let mut other = Bundle::new();
+        other.insert("trainer.counters", b"{}".to_vec());
+        other.write(&path).unwrap();
+        assert!(msg(Agent::load(&path, OBS, &cfg)).contains("`agent.meta` is missing"));
+        assert!(matches!(Agent::load(&dir.path().join("none"), OBS, &cfg), Err(Error::Io { .. })));
+    }
+
+    #[test]
+    fn agent_parts_sit_next_to_trainer_parts() {
+        let cfg = AgentConfig::default();
+        let a = Agent::new(OBS, &cfg, 2).unwrap();
+        let mut bundle = Bundle::new();
+        bundle.insert("trainer.step", 42u64.to_le_bytes().to_vec());
+        a.save_parts(&mut bundle).unwrap();
+        let bytes = bundle.to_bytes();
+        let back = Bundle::from_bytes(&bytes, Path::new("mem")).unwrap();
+        assert_eq!(back.get("trainer.step"), Some(&42u64.to_le_bytes()[..]));
+        let b = Agent::load_parts(OBS, &cfg, &back, Path::new("mem")).unwrap();
+        assert_eq!(snapshot(&a), snapshot(&b));
+    }
+}
