@@ -16,6 +16,7 @@ pub mod geometry;
 pub mod lidar;
 pub mod maps;
 pub mod plot;
+pub mod rl;
 pub mod rng;
 pub mod robot;
 pub mod world;
