@@ -15,7 +15,9 @@ use serde::{Deserialize, Serialize};
 use crate::env::{EnvConfig, RewardConfig, ScenarioConfig};
 use crate::error::{Error, FieldError, Result};
 use crate::lidar::LidarConfig;
+use crate::rl::config::AgentConfig;
 use crate::robot::RobotConfig;
+use crate::train::TrainConfig;
 
 /// A configuration section that can check its own ranges and cross-field rules.
 pub trait Validate {
@@ -129,6 +131,10 @@ pub struct ExperimentConfig {
     pub reward: RewardConfig,
     /// How training and evaluation scenarios are drawn.
     pub scenario: ScenarioConfig,
+    /// The DDPG agent.
+    pub agent: AgentConfig,
+    /// The training loop.
+    pub train: TrainConfig,
 }
 
 impl Validate for ExperimentConfig {
@@ -139,6 +145,8 @@ impl Validate for ExperimentConfig {
         self.env.validate()?;
         self.reward.validate()?;
         self.scenario.validate()?;
+        self.agent.validate()?;
+        self.train.validate()?;
         Ok(())
     }
 }

@@ -19,6 +19,7 @@ pub mod plot;
 pub mod rl;
 pub mod rng;
 pub mod robot;
+pub mod train;
 pub mod world;
 
 pub use error::{Error, Result};

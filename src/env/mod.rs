@@ -17,11 +17,13 @@ use crate::error::FieldError;
 
 mod nav;
 mod reward;
+mod rollout;
 mod scenario;
 mod vec_env;
 
 pub use nav::{NavEnv, NavState, Outcome, StepResult, obs_dim};
 pub use reward::{RewardConfig, StepFacts};
+pub use rollout::{Rollout, outcome_rates, rollout_scenarios};
 pub use scenario::{MAX_SCENARIO_TRIES, Scenario, ScenarioConfig};
 pub use vec_env::{EpisodeSummary, VecEnv, VecEnvState};
 

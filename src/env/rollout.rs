@@ -1,0 +1,101 @@
+//! Deterministic rollouts of a policy over a fixed set of scenarios, all scenarios stepped
+//! together so the policy runs one batched forward per step.
+//!
+//! The policy is a closure from `n` observations (row-major) to `n * 2` actions, so this
+//! module knows nothing about the agent; training uses it for periodic evaluation and the
+//! evaluation commands for their scenario statistics.
+
+use super::{NavEnv, Outcome, Scenario};
+use crate::error::Result;
+use crate::geometry::{Real, polyline_length};
+use crate::robot::Pose;
+
+/// What one scenario's rollout did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rollout {
+    /// How it ended (`Timeout` at the step limit).
+    pub outcome: Outcome,
+    /// Steps taken.
+    pub steps: usize,
+    /// Sum of rewards.
+    pub reward: Real,
+    /// Driven path length, m.
+    pub path_length: Real,
+    /// Poses from the start, one per step (only when recording).
+    pub trajectory: Vec<Pose>,
+}
+
+/// Runs every scenario from `template` (cloned per scenario, so its world, robot, lidar and
+/// reward apply) for at most `max_steps` steps, with actions from `policy`.
+pub fn rollout_scenarios<P>(
+    template: &NavEnv,
+    scenarios: &[Scenario],
+    max_steps: usize,
+    record: bool,
+    mut policy: P,
+) -> Result<Vec<Rollout>>
+where
+    P: FnMut(&[f32], usize) -> Result<Vec<f32>>,
+{
+    let d = template.obs_dim();
+    let mut envs: Vec<NavEnv> = scenarios
+        .iter()
+        .map(|s| {
+            let mut e = template.clone();
+            e.reset(s.start, s.goal);
+            e
+        })
+        .collect();
+    let mut out: Vec<Rollout> = scenarios
+        .iter()
+        .map(|s| Rollout {
+            outcome: Outcome::Running,
+            steps: 0,
+            reward: 0.0,
+            path_length: 0.0,
+            trajectory: if record { vec![s.start] } else { Vec::new() },
+        })
+        .collect();
+    let mut active: Vec<usize> = (0..envs.len()).collect();
+    let mut obs = Vec::with_capacity(envs.len() * d);
+    for _ in 0..max_steps {
+        if active.is_empty() {
+            break;
+        }
+        obs.clear();
+        obs.resize(active.len() * d, 0.0);
+        for (k, &i) in active.iter().enumerate() {
+            envs[i].observe(&mut obs[k * d..(k + 1) * d]);
+        }
+        let actions = policy(&obs, active.len())?;
+        let mut still = Vec::with_capacity(active.len());
+        for (k, &i) in active.iter().enumerate() {
+            let before = envs[i].pose();
+            let r = envs[i].step([actions[2 * k], actions[2 * k + 1]]);
+            let o = &mut out[i];
+            o.steps += 1;
+            o.reward += r.reward;
+            o.path_length += polyline_length(&[before.position(), envs[i].pose().position()]);
+            if record {
+                o.trajectory.push(envs[i].pose());
+            }
+            if r.terminated {
+                o.outcome = r.outcome;
+            } else {
+                still.push(i);
+            }
+        }
+        active = still;
+    }
+    for i in active {
+        out[i].outcome = Outcome::Timeout;
+    }
+    Ok(out)
+}
+
+/// Success, collision and timeout fractions of a set of rollouts.
+pub fn outcome_rates(rollouts: &[Rollout]) -> (f64, f64, f64) {
+    let n = rollouts.len().max(1) as f64;
+    let count = |o: Outcome| rollouts.iter().filter(|r| r.outcome == o).count() as f64 / n;
+    (count(Outcome::Goal), count(Outcome::Collision), count(Outcome::Timeout))
+}

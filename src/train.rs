@@ -1,0 +1,668 @@
+//! The training loop, top to bottom: collect, store, update, log, evaluate, checkpoint.
+//!
+//! A run lives in one directory:
+//!
+//! | file | content |
+//! |---|---|
+//! | `config.toml` | the resolved experiment config |
+//! | `checkpoint.bin` | everything an exact resume needs (see below), written atomically |
+//! | `episodes.csv` | one row per finished training episode |
+//! | `train.csv` | one row per logging interval: losses, mean Q, noise scale, speed |
+//! | `eval.csv` | one row per periodic deterministic evaluation |
+//!
+//! The checkpoint is one [`Bundle`]: the agent's parts (actor, critics, targets, both Adam
+//! states), `train.state` (counters, every RNG, the exploration noise, the environments'
+//! episodes in progress, the episode window), `train.config` (the config it was trained with)
+//! and, unless `train.save_replay = false`, `train.replay` (the replay buffer). Resuming from it
+//! continues bit for bit: N steps then a resume to N + M gives the same weights as N + M in
+//! one go.
+
+use std::collections::VecDeque;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::config::{self, ExperimentConfig, Validate};
+use crate::env::{EpisodeSummary, NavEnv, Outcome, Scenario, StepResult, VecEnv, VecEnvState, outcome_rates, rollout_scenarios};
+use crate::error::{Error, FieldError, Result};
+use crate::lidar::Lidar;
+use crate::maps::load_map;
+use crate::rl::checkpoint::Bundle;
+use crate::rl::ddpg::Agent;
+use crate::rl::noise::{ActionNoise, NoiseState};
+use crate::rl::replay::{Batch, ReplayBuffer, Transition};
+use crate::rng::{self, StreamRng};
+use crate::robot::DiffDrive;
+use crate::world::World;
+
+/// Version of the trainer's own checkpoint parts (`train.state`).
+pub const TRAIN_STATE_VERSION: u32 = 1;
+/// Name of the checkpoint file in a run directory.
+pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
+/// Name of the resolved config in a run directory.
+pub const CONFIG_FILE: &str = "config.toml";
+/// Action dimension: (v, w).
+const ACTION_DIM: usize = 2;
+
+/// `[train]`: the loop's length, rhythm and outputs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Environments stepped together (one batched actor forward per step).
+    pub n_envs: usize,
+    /// Stop after this many environment steps (transitions, over all environments).
+    pub max_steps: u64,
+    /// Stop after this many finished episodes (0 = no limit).
+    pub max_episodes: u64,
+    /// Gradient updates per environment step (fractions accumulate: 0.5 = one every two).
+    pub updates_per_step: f64,
+    /// Environment steps before the first update (at least the batch size).
+    pub learning_starts: u64,
+    /// Environment steps with uniformly random actions at the start (exploration warm-up).
+    pub random_steps: u64,
+    /// Environment steps between rows of `train.csv`.
+    pub log_interval: u64,
+    /// Environment steps between deterministic evaluations (0 = only at the end).
+    pub eval_interval: u64,
+    /// Scenarios of the fixed, seeded evaluation set (spread over the training maps).
+    pub eval_scenarios: usize,
+    /// Environment steps between checkpoints (one is always written at the end).
+    pub checkpoint_interval: u64,
+    /// Store the replay buffer in checkpoints (needed for an exact resume; large).
+    pub save_replay: bool,
+    /// Episodes in the moving window for mean reward and success rate.
+    pub window: usize,
+    /// Stop once the window's mean episode reward reaches this (MATLAB's AverageReward).
+    pub stop_mean_reward: Option<f64>,
+    /// Stop once a periodic evaluation's success rate reaches this fraction.
+    pub stop_success_rate: Option<f64>,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            n_envs: 8,
+            max_steps: 300_000,
+            max_episodes: 0,
+            updates_per_step: 1.0,
+            learning_starts: 2_000,
+            random_steps: 2_000,
+            log_interval: 5_000,
+            eval_interval: 25_000,
+            eval_scenarios: 100,
+            checkpoint_interval: 50_000,
+            save_replay: true,
+            window: 50,
+            stop_mean_reward: None,
+            stop_success_rate: None,
+        }
+    }
+}
+
+impl Validate for TrainConfig {
+    fn validate(&self) -> Result<(), FieldError> {
+        config::count_in_range("train.n_envs", self.n_envs, 1, 4096)?;
+        if self.max_steps == 0 {
+            return Err(FieldError::new("train.max_steps", 0, "must be at least 1"));
+        }
+        config::in_range("train.updates_per_step", self.updates_per_step, 0.0, 64.0)?;
+        for (key, v) in [("train.log_interval", self.log_interval), ("train.checkpoint_interval", self.checkpoint_interval)] {
+            if v == 0 {
+                return Err(FieldError::new(key, v, "must be at least 1"));
+            }
+        }
+        config::count_in_range("train.eval_scenarios", self.eval_scenarios, 1, 100_000)?;
+        config::count_in_range("train.window", self.window, 1, 1_000_000)?;
+        if let Some(s) = self.stop_success_rate {
+            config::in_range("train.stop_success_rate", s, 0.0, 1.0)?;
+        }
+        if let Some(r) = self.stop_mean_reward
+            && !r.is_finite()
+        {
+            return Err(FieldError::new("train.stop_mean_reward", r, "must be a finite number"));
+        }
+        Ok(())
+    }
+}
+
+/// Why a run stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// `train.max_steps` reached.
+    MaxSteps,
+    /// `train.max_episodes` reached.
+    MaxEpisodes,
+    /// `train.stop_mean_reward` reached.
+    MeanReward,
+    /// `train.stop_success_rate` reached.
+    SuccessRate,
+}
+
+/// Result of one evaluation on the fixed scenario set.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EvalPoint {
+    /// Environment steps when it ran.
+    pub step: u64,
+    /// Fraction of scenarios that reached the goal.
+    pub success: f64,
+    /// Fraction that collided.
+    pub collision: f64,
+    /// Fraction that ran out of time.
+    pub timeout: f64,
+    /// Mean episode reward.
+    pub mean_reward: f64,
+}
+
+/// Summary of a finished (or stopped) run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainSummary {
+    /// Environment steps done.
+    pub steps: u64,
+    /// Episodes finished.
+    pub episodes: u64,
+    /// Gradient updates done.
+    pub updates: u64,
+    /// Why it stopped.
+    pub reason: StopReason,
+    /// The last evaluation.
+    pub last_eval: Option<EvalPoint>,
+    /// Wall-clock seconds of this invocation.
+    pub seconds: f64,
+}
+
+/// Counters and random streams: everything of the trainer, besides agent, buffer, noise
+/// and environments, that an exact resume needs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct TrainState {
+    version: u32,
+    steps: u64,
+    episodes: u64,
+    update_credit: f64,
+    explore_rng: StreamRng,
+    replay_rng: StreamRng,
+    noise: NoiseState,
+    envs: VecEnvState,
+    window: VecDeque<(f64, bool)>,
+    last_eval: Option<EvalPoint>,
+}
+
+/// Options of one invocation that are not part of the experiment.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Run directory.
+    pub out: PathBuf,
+    /// Continue the run in `out` from its checkpoint.
+    pub resume: bool,
+    /// No progress bar.
+    pub quiet: bool,
+}
+
+/// The fixed evaluation set: scenarios spread over the training maps, seeded by the config.
+pub fn eval_scenarios(cfg: &ExperimentConfig, worlds: &[Arc<World>]) -> Result<Vec<(usize, Scenario)>> {
+    let mut out = Vec::with_capacity(cfg.train.eval_scenarios);
+    let n_maps = worlds.len();
+    for (m, world) in worlds.iter().enumerate() {
+        let n = cfg.train.eval_scenarios / n_maps + usize::from(m < cfg.train.eval_scenarios % n_maps);
+        let mut rng = rng::stream(cfg.seed, "eval-scenarios", m as u64);
+        for s in cfg.scenario.sample_many(world, cfg.robot.radius, n, &mut rng)? {
+            out.push((m, s));
+        }
+    }
+    Ok(out)
+}
+
+/// A navigation environment with the experiment's robot, lidar, episode and reward settings.
+pub fn make_env(cfg: &ExperimentConfig, world: Arc<World>) -> NavEnv {
+    NavEnv::new(
+        world,
+        DiffDrive::new(cfg.robot.clone()),
+        Lidar::new(cfg.lidar.clone()),
+        cfg.env.clone(),
+        cfg.reward.clone(),
+        rng::stream(cfg.lidar.noise_seed, "lidar-noise-eval", 0),
+    )
+}
+
+/// Runs the agent deterministically (no noise) on `scenarios`.
+pub fn evaluate(agent: &Agent, cfg: &ExperimentConfig, worlds: &[Arc<World>], scenarios: &[(usize, Scenario)], step: u64) -> Result<EvalPoint> {
+    let mut all = Vec::with_capacity(scenarios.len());
+    for (m, world) in worlds.iter().enumerate() {
+        let mine: Vec<Scenario> = scenarios.iter().filter(|(k, _)| *k == m).map(|(_, s)| *s).collect();
+        let template = make_env(cfg, world.clone());
+        all.extend(rollout_scenarios(&template, &mine, cfg.env.max_steps, false, |obs, n| agent.act(obs, n))?);
+    }
+    let (success, collision, timeout) = outcome_rates(&all);
+    let mean_reward = all.iter().map(|r| r.reward).sum::<f64>() / all.len().max(1) as f64;
+    Ok(EvalPoint { step, success, collision, timeout, mean_reward })
+}
+
+/// Loads the experiment's training maps.
+pub fn load_train_worlds(cfg: &ExperimentConfig, config_path: &Path) -> Result<Vec<Arc<World>>> {
+    cfg.train_map_paths(config_path).iter().map(|p| load_map(p).map(|m| Arc::new(m.world))).collect()
+}
+
+/// The first key whose value differs between two configs (dotted), ignoring the keys a
+/// resume may change: the stopping criteria.
+fn first_difference(a: &toml::Value, b: &toml::Value, prefix: &str) -> Option<String> {
+    const RESUMABLE: [&str; 4] = ["train.max_steps", "train.max_episodes", "train.stop_mean_reward", "train.stop_success_rate"];
+    if RESUMABLE.contains(&prefix) {
+        return None;
+    }
+    match (a, b) {
+        (toml::Value::Table(x), toml::Value::Table(y)) => {
+            let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+            keys.into_iter().find_map(|k| {
+                let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                match (x.get(k), y.get(k)) {
+                    (Some(p), Some(q)) => first_difference(p, q, &key),
+                    _ if RESUMABLE.contains(&key.as_str()) => None,
+                    _ => Some(key),
+                }
+            })
+        }
+        _ if a == b => None,
+        _ => Some(prefix.to_string()),
+    }
+}
+
+fn to_toml(cfg: &ExperimentConfig) -> Result<String> {
+    toml::to_string(cfg).map_err(|e| Error::Usage(format!("cannot serialise the config: {e}")))
+}
+
+/// Everything the loop mutates.
+struct Trainer {
+    cfg: ExperimentConfig,
+    worlds: Vec<Arc<World>>,
+    agent: Agent,
+    replay: ReplayBuffer,
+    noise: ActionNoise,
+    envs: VecEnv,
+    state: TrainState,
+    eval_set: Vec<(usize, Scenario)>,
+    out: PathBuf,
+}
+
+/// Trains as configured, writing into `opts.out`; see the module docs.
+pub fn train(cfg: ExperimentConfig, config_path: &Path, opts: &RunOptions) -> Result<TrainSummary> {
+    cfg.validate().map_err(|e| e.in_file(config_path))?;
+    if cfg.train.learning_starts < cfg.agent.batch_size as u64 {
+        return Err(FieldError::new(
+            "train.learning_starts",
+            cfg.train.learning_starts,
+            format!("must be at least agent.batch_size = {}", cfg.agent.batch_size),
+        )
+        .in_file(config_path));
+    }
+    let worlds = load_train_worlds(&cfg, config_path)?;
+    let mut trainer = if opts.resume { Trainer::resume(cfg, worlds, &opts.out)? } else { Trainer::fresh(cfg, worlds, &opts.out)? };
+    trainer.run(opts.quiet)
+}
+
+impl Trainer {
+    fn fresh(cfg: ExperimentConfig, worlds: Vec<Arc<World>>, out: &Path) -> Result<Self> {
+        if out.join(CHECKPOINT_FILE).exists() {
+            return Err(Error::Usage(format!(
+                "{} already holds a run: pass --resume {} to continue it, or choose another --out",
+                out.display(),
+                out.display()
+            )));
+        }
+        std::fs::create_dir_all(out).map_err(|e| Error::io(out, "cannot create run directory", e))?;
+        let seed = cfg.seed;
+        let obs_dim = crate::env::obs_dim(cfg.lidar.beams);
+        let agent = Agent::new(obs_dim, &cfg.agent, rng::derive_seed(seed, "agent", 0))?;
+        let replay = ReplayBuffer::new(cfg.agent.buffer_capacity, obs_dim, ACTION_DIM)?;
+        let noise = ActionNoise::new(&cfg.agent.noise, cfg.train.n_envs, ACTION_DIM);
+        let envs = Self::make_envs(&cfg, &worlds)?;
+        let eval_set = eval_scenarios(&cfg, &worlds)?;
+        let state = TrainState {
+            version: TRAIN_STATE_VERSION,
+            steps: 0,
+            episodes: 0,
+            update_credit: 0.0,
+            explore_rng: rng::stream(seed, "exploration", 0),
+            replay_rng: rng::stream(seed, "replay", 0),
+            noise: noise.state().clone(),
+            envs: envs.state(),
+            window: VecDeque::new(),
+            last_eval: None,
+        };
+        crate::rl::checkpoint::write_atomic(&out.join(CONFIG_FILE), to_toml(&cfg)?.as_bytes())?;
+        for (file, header) in [
+            ("episodes.csv", "episode,step,reward,mean_reward,length,outcome,map"),
+            ("train.csv", "step,updates,critic_loss,actor_loss,mean_q,noise_std,steps_per_sec"),
+            ("eval.csv", "step,success,collision,timeout,mean_reward"),
+        ] {
+            crate::rl::checkpoint::write_atomic(&out.join(file), format!("{header}\n").as_bytes())?;
+        }
+        Ok(Self { cfg, worlds, agent, replay, noise, envs, state, eval_set, out: out.to_path_buf() })
+    }
+
+    fn make_envs(cfg: &ExperimentConfig, worlds: &[Arc<World>]) -> Result<VecEnv> {
+        VecEnv::new(
+            worlds.to_vec(),
+            DiffDrive::new(cfg.robot.clone()),
+            Lidar::new(cfg.lidar.clone()),
+            cfg.env.clone(),
+            cfg.reward.clone(),
+            cfg.scenario.clone(),
+            cfg.train.n_envs,
+            rng::derive_seed(cfg.seed, "env", 0),
+        )
+    }
+
+    fn resume(cfg: ExperimentConfig, worlds: Vec<Arc<World>>, out: &Path) -> Result<Self> {
+        let path = out.join(CHECKPOINT_FILE);
+        let bundle = Bundle::read(&path)?;
+        let saved_text = std::str::from_utf8(bundle.require("train.config", &path)?)
+            .map_err(|_| Error::checkpoint(&path, "part train.config is not UTF-8 text"))?;
+        let saved: ExperimentConfig = toml::from_str(saved_text)
+            .map_err(|e| Error::checkpoint(&path, format!("part train.config does not parse: {e}")))?;
+        let (a, b) = (toml::Value::try_from(&saved), toml::Value::try_from(&cfg));
+        if let (Ok(a), Ok(b)) = (a, b)
+            && let Some(key) = first_difference(&a, &b, "")
+        {
+            return Err(Error::checkpoint(
+                &path,
+                format!("was trained with a different `{key}` than the config given now; an exact resume needs the same config (only train.max_steps, train.max_episodes and the stop thresholds may change)"),
+            ));
+        }
+        let obs_dim = crate::env::obs_dim(cfg.lidar.beams);
+        let agent = Agent::load_parts(obs_dim, &cfg.agent, &bundle, &path)?;
+        let state: TrainState = serde_json::from_slice(bundle.require("train.state", &path)?)
+            .map_err(|e| Error::checkpoint(&path, format!("part train.state does not parse: {e}")))?;
+        if state.version != TRAIN_STATE_VERSION {
+            return Err(Error::checkpoint(&path, format!("train.state has format version {}, this build reads {TRAIN_STATE_VERSION}", state.version)));
+        }
+        let replay = match bundle.get("train.replay") {
+            Some(bytes) => ReplayBuffer::from_bytes(bytes, &path)?,
+            None => {
+                return Err(Error::checkpoint(
+                    &path,
+                    "holds no replay buffer (saved with train.save_replay = false), so training cannot resume exactly; start a new run, or evaluate this checkpoint",
+                ));
+            }
+        };
+        let noise = ActionNoise::from_state(&cfg.agent.noise, state.noise.clone(), cfg.train.n_envs, ACTION_DIM)
+            .ok_or_else(|| Error::checkpoint(&path, "the saved exploration noise does not match train.n_envs"))?;
+        let mut envs = Self::make_envs(&cfg, &worlds)?;
+        envs.restore(state.envs.clone()).map_err(|e| Error::checkpoint(&path, e.to_string()))?;
+        let eval_set = eval_scenarios(&cfg, &worlds)?;
+        truncate_logs(out, state.steps)?;
+        Ok(Self { cfg, worlds, agent, replay, noise, envs, state, eval_set, out: out.to_path_buf() })
+    }
+
+    /// Writes the checkpoint atomically; the previous one stays intact until the rename.
+    fn checkpoint(&mut self) -> Result<()> {
+        let mut bundle = Bundle::new();
+        self.agent.save_parts(&mut bundle)?;
+        self.state.noise = self.noise.state().clone();
+        self.state.envs = self.envs.state();
+        let state = serde_json::to_vec(&self.state).map_err(|e| Error::Usage(format!("cannot serialise the training state: {e}")))?;
+        bundle.insert("train.state", state);
+        bundle.insert("train.config", to_toml(&self.cfg)?.into_bytes());
+        if self.cfg.train.save_replay {
+            bundle.insert("train.replay", self.replay.to_bytes());
+        }
+        bundle.write(&self.out.join(CHECKPOINT_FILE))
+    }
+
+    fn run(&mut self, quiet: bool) -> Result<TrainSummary> {
+        let started = Instant::now();
+        let tc = self.cfg.train.clone();
+        let n = tc.n_envs;
+        let d = self.envs.obs_dim();
+        let bar = progress_bar(quiet, tc.max_steps, self.state.steps);
+        let mut logs = Logs::open(&self.out)?;
+        let mut obs = vec![0.0f32; n * d];
+        let mut actions = vec![0.0f32; n * ACTION_DIM];
+        let mut noise_buf = [0.0f32; ACTION_DIM];
+        let mut results: Vec<StepResult> = Vec::with_capacity(n);
+        let mut finished: Vec<EpisodeSummary> = Vec::with_capacity(n);
+        let mut batch = Batch::default();
+        let mut interval = Interval::default();
+        let mut last_log = (Instant::now(), self.state.steps);
+        let reason = loop {
+            // Stop?
+            if let Some(r) = self.stop_reason() {
+                break r;
+            }
+            // Collect: one batched actor forward for all environments, plus exploration.
+            obs.copy_from_slice(self.envs.observations());
+            if obs.iter().any(|v| !v.is_finite()) {
+                return Err(Error::Numerical(format!("an observation is not finite at step {}; the last checkpoint is kept", self.state.steps)));
+            }
+            if self.state.steps < tc.random_steps {
+                for a in actions.iter_mut() {
+                    *a = self.state.explore_rng.random_range(-1.0f32..=1.0);
+                }
+            } else {
+                actions.copy_from_slice(&self.agent.act(&obs, n)?);
+                for i in 0..n {
+                    self.noise.sample(i, &mut self.state.explore_rng, &mut noise_buf);
+                    for k in 0..ACTION_DIM {
+                        let a = &mut actions[i * ACTION_DIM + k];
+                        *a = (*a + noise_buf[k]).clamp(-1.0, 1.0);
+                    }
+                }
+            }
+            self.envs.step(&actions, &mut results, &mut finished)?;
+            // Store.
+            let next = self.envs.next_observations();
+            for (i, r) in results.iter().enumerate() {
+                self.replay.push(&Transition {
+                    obs: &obs[i * d..(i + 1) * d],
+                    action: &actions[i * ACTION_DIM..(i + 1) * ACTION_DIM],
+                    reward: r.reward as f32,
+                    next_obs: &next[i * d..(i + 1) * d],
+                    terminated: r.terminated,
+                    truncated: r.truncated,
+                })?;
+            }
+            self.state.steps += n as u64;
+            for ep in &finished {
+                self.noise.reset(ep.env);
+                self.state.episodes += 1;
+                self.state.window.push_back((ep.reward, ep.outcome == Outcome::Goal));
+                while self.state.window.len() > tc.window {
+                    self.state.window.pop_front();
+                }
+                logs.episode(self.state.episodes, self.state.steps, ep, self.window_mean())?;
+            }
+            // Update.
+            if self.state.steps >= tc.learning_starts {
+                self.state.update_credit += n as f64 * tc.updates_per_step;
+                while self.state.update_credit >= 1.0 {
+                    self.state.update_credit -= 1.0;
+                    self.replay.sample_into(&mut self.state.replay_rng, self.cfg.agent.batch_size, &mut batch)?;
+                    let s = self.agent.update(&batch).map_err(|e| match e {
+                        Error::Numerical(m) => Error::Numerical(format!("{m} at step {}; the last checkpoint is kept", self.state.steps)),
+                        other => other,
+                    })?;
+                    interval.add(s.critic_loss, s.actor_loss, s.mean_q);
+                }
+            }
+            // Log.
+            let steps = self.state.steps;
+            if crossed(steps, n as u64, tc.log_interval) {
+                let now = Instant::now();
+                let rate = (steps - last_log.1) as f64 / now.duration_since(last_log.0).as_secs_f64().max(1e-9);
+                last_log = (now, steps);
+                logs.interval(steps, self.agent.updates(), &interval, self.noise.std(), rate)?;
+                interval = Interval::default();
+            }
+            // Evaluate.
+            if tc.eval_interval > 0 && crossed(steps, n as u64, tc.eval_interval) {
+                let e = evaluate(&self.agent, &self.cfg, &self.worlds, &self.eval_set, steps)?;
+                logs.eval(&e)?;
+                self.state.last_eval = Some(e);
+            }
+            // Checkpoint.
+            if crossed(steps, n as u64, tc.checkpoint_interval) {
+                logs.flush()?;
+                self.checkpoint()?;
+            }
+            bar.set_position(steps.min(tc.max_steps));
+            bar.set_message(self.bar_message());
+        };
+        if self.state.last_eval.is_none_or(|e| e.step != self.state.steps) {
+            let e = evaluate(&self.agent, &self.cfg, &self.worlds, &self.eval_set, self.state.steps)?;
+            logs.eval(&e)?;
+            self.state.last_eval = Some(e);
+        }
+        logs.flush()?;
+        self.checkpoint()?;
+        bar.finish_and_clear();
+        Ok(TrainSummary {
+            steps: self.state.steps,
+            episodes: self.state.episodes,
+            updates: self.agent.updates(),
+            reason,
+            last_eval: self.state.last_eval,
+            seconds: started.elapsed().as_secs_f64(),
+        })
+    }
+
+    fn window_mean(&self) -> (f64, f64) {
+        let w = &self.state.window;
+        if w.is_empty() {
+            return (0.0, 0.0);
+        }
+        let n = w.len() as f64;
+        (w.iter().map(|e| e.0).sum::<f64>() / n, w.iter().filter(|e| e.1).count() as f64 / n)
+    }
+
+    fn stop_reason(&self) -> Option<StopReason> {
+        let tc = &self.cfg.train;
+        if self.state.steps >= tc.max_steps {
+            return Some(StopReason::MaxSteps);
+        }
+        if tc.max_episodes > 0 && self.state.episodes >= tc.max_episodes {
+            return Some(StopReason::MaxEpisodes);
+        }
+        if let Some(r) = tc.stop_mean_reward
+            && self.state.window.len() >= tc.window
+            && self.window_mean().0 >= r
+        {
+            return Some(StopReason::MeanReward);
+        }
+        if let (Some(s), Some(e)) = (tc.stop_success_rate, self.state.last_eval)
+            && e.success >= s
+        {
+            return Some(StopReason::SuccessRate);
+        }
+        None
+    }
+
+    fn bar_message(&self) -> String {
+        let (r, s) = self.window_mean();
+        let eval = self.state.last_eval.map(|e| format!(" | eval {:.0}%", 100.0 * e.success)).unwrap_or_default();
+        format!("ep {} | R{} {:.1} | succ {:.0}%{}", self.state.episodes, self.cfg.train.window, r, 100.0 * s, eval)
+    }
+}
+
+/// Whether the step counter crossed a multiple of `every` in the last increment of `n`.
+fn crossed(steps: u64, n: u64, every: u64) -> bool {
+    steps / every != (steps - n) / every
+}
+
+fn progress_bar(quiet: bool, len: u64, pos: u64) -> indicatif::ProgressBar {
+    if quiet {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(len);
+    let style = indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} steps | {msg} | {per_sec} | ETA {eta}")
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
+    bar.set_style(style);
+    bar.set_position(pos);
+    bar
+}
+
+/// Running means over one logging interval.
+#[derive(Default)]
+struct Interval {
+    n: u64,
+    critic: f64,
+    actor_n: u64,
+    actor: f64,
+    q: f64,
+}
+
+impl Interval {
+    fn add(&mut self, critic: f32, actor: Option<f32>, q: f32) {
+        self.n += 1;
+        self.critic += f64::from(critic);
+        self.q += f64::from(q);
+        if let Some(a) = actor {
+            self.actor_n += 1;
+            self.actor += f64::from(a);
+        }
+    }
+}
+
+/// The CSV logs of a run, appended to.
+struct Logs {
+    episodes: (PathBuf, std::io::BufWriter<std::fs::File>),
+    train: (PathBuf, std::io::BufWriter<std::fs::File>),
+    eval: (PathBuf, std::io::BufWriter<std::fs::File>),
+}
+
+fn append(path: PathBuf) -> Result<(PathBuf, std::io::BufWriter<std::fs::File>)> {
+    let f = std::fs::OpenOptions::new().append(true).create(true).open(&path).map_err(|e| Error::io(&path, "cannot open log", e))?;
+    Ok((path, std::io::BufWriter::new(f)))
+}
+
+fn write_row(log: &mut (PathBuf, std::io::BufWriter<std::fs::File>), row: std::fmt::Arguments) -> Result<()> {
+    log.1.write_fmt(row).and_then(|_| log.1.write_all(b"\n")).map_err(|e| Error::io(&log.0, "cannot write log", e))
+}
+
+impl Logs {
+    fn open(dir: &Path) -> Result<Self> {
+        Ok(Self { episodes: append(dir.join("episodes.csv"))?, train: append(dir.join("train.csv"))?, eval: append(dir.join("eval.csv"))? })
+    }
+
+    fn episode(&mut self, episode: u64, step: u64, ep: &EpisodeSummary, (mean, _): (f64, f64)) -> Result<()> {
+        write_row(&mut self.episodes, format_args!("{episode},{step},{:.4},{mean:.4},{},{},{}", ep.reward, ep.length, ep.outcome.as_str(), ep.map))
+    }
+
+    fn interval(&mut self, step: u64, updates: u64, i: &Interval, noise_std: f64, rate: f64) -> Result<()> {
+        let n = i.n.max(1) as f64;
+        let actor = if i.actor_n > 0 { format!("{:.6}", i.actor / i.actor_n as f64) } else { String::new() };
+        write_row(&mut self.train, format_args!("{step},{updates},{:.6},{actor},{:.6},{noise_std:.6},{rate:.1}", i.critic / n, i.q / n))
+    }
+
+    fn eval(&mut self, e: &EvalPoint) -> Result<()> {
+        write_row(&mut self.eval, format_args!("{},{:.4},{:.4},{:.4},{:.4}", e.step, e.success, e.collision, e.timeout, e.mean_reward))
+    }
+
+    fn flush(&mut self) -> Result<()> {
+        for log in [&mut self.episodes, &mut self.train, &mut self.eval] {
+            log.1.flush().map_err(|e| Error::io(&log.0, "cannot write log", e))?;
+        }
+        Ok(())
+    }
+}
+
+/// Drops log rows written after the checkpoint a resume starts from, so the logs read as if
+/// the run had never stopped.
+fn truncate_logs(dir: &Path, steps: u64) -> Result<()> {
+    for (file, step_column) in [("episodes.csv", 1), ("train.csv", 0), ("eval.csv", 0)] {
+        let path = dir.join(file);
+        let Ok(text) = std::fs::read_to_string(&path) else { continue };
+        let mut kept = String::with_capacity(text.len());
+        for (i, line) in text.lines().enumerate() {
+            let step = line.split(',').nth(step_column).and_then(|s| s.parse::<u64>().ok());
+            if i == 0 || step.is_some_and(|s| s <= steps) {
+                kept.push_str(line);
+                kept.push('\n');
+            }
+        }
+        crate::rl::checkpoint::write_atomic(&path, kept.as_bytes())?;
+    }
+    Ok(())
+}
