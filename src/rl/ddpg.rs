@@ -404,7 +404,7 @@ pub(crate) mod test_util {
         let next_obs = v(n * obs_dim);
         let action = v(n * ACTION_DIM);
         let reward = v(n);
-        let terminated = (0..n).map(|i| f32::from(u8::from(i % 7 == 0))).collect();
+        let terminated = (0..n).map(|i| f32::from(u8::from(i.is_multiple_of(7)))).collect();
         let truncated = (0..n).map(|i| f32::from(u8::from(i % 7 == 3))).collect();
         Batch { len: n, obs, action, reward, next_obs, terminated, truncated }
     }

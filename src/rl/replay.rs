@@ -308,7 +308,7 @@ mod tests {
             action: &action,
             reward: v,
             next_obs: &next,
-            terminated: k % 3 == 0,
+            terminated: k.is_multiple_of(3),
             truncated: k % 3 == 1,
         })
         .unwrap();
@@ -342,7 +342,7 @@ mod tests {
             assert!((1..=7).contains(&k), "sampled an unfilled row (reward {k})");
             assert_eq!(b.obs[2 * i], k as f32);
             assert_eq!(b.next_obs[2 * i + 1], k as f32 + 0.5);
-            assert_eq!(b.terminated[i], f32::from(u8::from(k % 3 == 0)));
+            assert_eq!(b.terminated[i], f32::from(u8::from(k.is_multiple_of(3))));
             assert_eq!(b.truncated[i], f32::from(u8::from(k % 3 == 1)));
         }
         // Both kinds of ending occur, never in the same row.
