@@ -23,7 +23,8 @@ const MAX_POLICY_DELAY: usize = 1000;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum BackendKind {
-    /// Burn's `flex` backend (pure Rust, SIMD; the fastest here, see the crate README).
+    /// Burn's `flex` backend (pure Rust, SIMD): about twice as fast as ndarray for the full
+    /// update here (`benches/ddpg.rs`, figures in the `rl` module docs).
     Flex,
     /// Burn's `ndarray` backend (deprecated by Burn 0.22, kept because it was asked for).
     Ndarray,
@@ -175,7 +176,7 @@ pub struct AgentConfig {
 impl Default for AgentConfig {
     fn default() -> Self {
         Self {
-            // Measured fastest for the full update on this machine (see benches/ddpg.rs).
+            // Measured about 2x faster than ndarray for the full update here (rl module docs).
             backend: BackendKind::Flex,
             // Burn's and PyTorch's default; MATLAB's Glorot is one key away.
             init: InitKind::Kaiming,
