@@ -62,8 +62,6 @@ pub struct TrainConfig {
     pub updates_per_step: f64,
     /// Environment steps before the first update (at least the batch size).
     pub learning_starts: u64,
-    /// Environment steps with uniformly random actions at the start (exploration warm-up).
-    pub random_steps: u64,
     /// Environment steps between rows of `train.csv`.
     pub log_interval: u64,
     /// Environment steps between deterministic evaluations (0 = only at the end).
@@ -90,7 +88,6 @@ impl Default for TrainConfig {
             max_episodes: 0,
             updates_per_step: 1.0,
             learning_starts: 2_000,
-            random_steps: 2_000,
             log_interval: 5_000,
             eval_interval: 25_000,
             eval_scenarios: 100,
@@ -437,7 +434,7 @@ impl Trainer {
             if obs.iter().any(|v| !v.is_finite()) {
                 return Err(Error::Numerical(format!("an observation is not finite at step {}; the last checkpoint is kept", self.state.steps)));
             }
-            if self.state.steps < tc.random_steps {
+            if self.state.steps < self.cfg.agent.warmup_steps as u64 {
                 for a in actions.iter_mut() {
                     *a = self.state.explore_rng.random_range(-1.0f32..=1.0);
                 }
