@@ -9,6 +9,7 @@ use crate::geometry::{Point, parse_numbers, parse_point};
 use crate::robot::Pose;
 
 pub mod map;
+pub mod train;
 
 /// prm-ddpg: train and evaluate hybrid PRM + DDPG navigation for a differential-drive robot.
 #[derive(Debug, Parser)]
@@ -25,12 +26,15 @@ pub enum Command {
     /// Inspect and draw map files.
     #[command(subcommand)]
     Map(map::MapCommand),
+    /// Train a DDPG agent (progress bar, logs, checkpoints; --resume continues exactly).
+    Train(train::TrainArgs),
 }
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Map(cmd) => map::run(cmd),
+        Command::Train(args) => train::run(args),
     }
 }
 

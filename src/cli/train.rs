@@ -1,0 +1,70 @@
+//! `prm-ddpg train`: train a DDPG agent as an experiment file says.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use crate::config::ExperimentConfig;
+use crate::error::{Error, Result};
+use crate::train::{RunOptions, train};
+
+/// Arguments of `train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Experiment file (TOML).
+    #[arg(long, default_value = "configs/ddpg.toml")]
+    pub config: PathBuf,
+    /// Run directory (default: runs/<config name>-seed<seed>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Master seed, overriding the file's `seed`.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Continue the run in this directory from its checkpoint (the config must match; only
+    /// the stopping criteria may change).
+    #[arg(long, conflicts_with = "out")]
+    pub resume: Option<PathBuf>,
+    /// No progress bar; print only the final summary.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Runs `train`.
+pub fn run(args: TrainArgs) -> Result<()> {
+    let mut cfg = ExperimentConfig::load(&args.config)?;
+    if let Some(seed) = args.seed {
+        cfg.seed = seed;
+    }
+    let (out, resume) = match (&args.resume, &args.out) {
+        (Some(dir), _) => {
+            if !dir.join(crate::train::CHECKPOINT_FILE).exists() {
+                return Err(Error::Usage(format!("--resume {}: no {} there; pass the run directory of an earlier `train`", dir.display(), crate::train::CHECKPOINT_FILE)));
+            }
+            (dir.clone(), true)
+        }
+        (None, Some(dir)) => (dir.clone(), false),
+        (None, None) => {
+            let stem = args.config.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
+            (PathBuf::from("runs").join(format!("{stem}-seed{}", cfg.seed)), false)
+        }
+    };
+    if !args.quiet {
+        println!("{} {} (config {})", if resume { "resuming" } else { "training into" }, out.display(), args.config.display());
+    }
+    let s = train(cfg, &args.config, &RunOptions { out: out.clone(), resume, quiet: args.quiet })?;
+    let eval = s
+        .last_eval
+        .map(|e| format!(", eval success {:.1}% collision {:.1}% timeout {:.1}%", 100.0 * e.success, 100.0 * e.collision, 100.0 * e.timeout))
+        .unwrap_or_default();
+    println!(
+        "stopped ({:?}) after {} steps, {} episodes, {} updates in {:.0} s ({:.0} steps/s){eval}; checkpoint {}",
+        s.reason,
+        s.steps,
+        s.episodes,
+        s.updates,
+        s.seconds,
+        s.steps as f64 / s.seconds.max(1e-9),
+        out.join(crate::train::CHECKPOINT_FILE).display()
+    );
+    Ok(())
+}

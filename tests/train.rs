@@ -1,0 +1,141 @@
+//! Training: learning happens, resume is exact, runs are reproducible, misuse is refused.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use prm_ddpg::config::ExperimentConfig;
+use prm_ddpg::env::{outcome_rates, rollout_scenarios};
+use prm_ddpg::rl::checkpoint::Bundle;
+use prm_ddpg::rl::ddpg::Agent;
+use prm_ddpg::train::{RunOptions, eval_scenarios, load_train_worlds, make_env, train};
+use rand::{Rng, SeedableRng};
+
+/// Writes an experiment (and an empty 10 m x 10 m map) into `dir`, returns the config path.
+fn experiment(dir: &Path, body: &str) -> PathBuf {
+    std::fs::write(dir.join("open.toml"), "name = \"open\"\nwidth = 10.0\nheight = 10.0\n").unwrap();
+    let path = dir.join("exp.toml");
+    std::fs::write(&path, body).unwrap();
+    path
+}
+
+const SMALL: &str = r#"
+seed = 7
+[map]
+train = ["open.toml"]
+[scenario]
+min_distance = 1.0
+max_distance = 4.0
+[env]
+max_steps = 200
+[agent]
+batch_size = 32
+buffer_capacity = 5000
+warmup_steps = 200
+[train]
+n_envs = 4
+max_steps = 1200
+learning_starts = 200
+log_interval = 400
+eval_interval = 600
+eval_scenarios = 8
+checkpoint_interval = 400
+"#;
+
+fn run(cfg_path: &Path, out: &Path, resume: bool, edit: impl FnOnce(&mut ExperimentConfig)) -> prm_ddpg::Result<prm_ddpg::train::TrainSummary> {
+    let mut cfg = ExperimentConfig::load(cfg_path)?;
+    edit(&mut cfg);
+    train(cfg, cfg_path, &RunOptions { out: out.to_path_buf(), resume, quiet: true })
+}
+
+/// Every part of a checkpoint except the config copy (whose stopping keys may differ).
+fn parts(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let b = Bundle::read(&dir.join("checkpoint.bin")).unwrap();
+    let mut names: Vec<String> = b.names().into_iter().map(String::from).filter(|n| n != "train.config").collect();
+    names.sort();
+    names.into_iter().map(|n| (n.clone(), b.get(&n).unwrap().to_vec())).collect()
+}
+
+#[test]
+fn resume_continues_bit_for_bit_and_runs_reproduce() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = experiment(dir.path(), SMALL);
+    let (a, b, c) = (dir.path().join("a"), dir.path().join("b"), dir.path().join("c"));
+    // N + M in one go.
+    run(&cfg, &a, false, |_| {}).unwrap();
+    // N, then resume to N + M.
+    let first = run(&cfg, &b, false, |c| c.train.max_steps = 600).unwrap();
+    assert_eq!(first.steps, 600);
+    let second = run(&cfg, &b, true, |_| {}).unwrap();
+    assert_eq!(second.steps, 1200);
+    let (pa, pb) = (parts(&a), parts(&b));
+    assert_eq!(pa.iter().map(|p| &p.0).collect::<Vec<_>>(), pb.iter().map(|p| &p.0).collect::<Vec<_>>());
+    for ((name, x), (_, y)) in pa.iter().zip(&pb) {
+        assert!(x == y, "part {name} differs between the straight run and the resumed one");
+    }
+    // The logs read as one run.
+    for log in ["episodes.csv", "eval.csv"] {
+        assert_eq!(std::fs::read_to_string(a.join(log)).unwrap(), std::fs::read_to_string(b.join(log)).unwrap(), "{log}");
+    }
+    // Same seed, same config: byte-identical checkpoint.
+    run(&cfg, &c, false, |_| {}).unwrap();
+    assert_eq!(std::fs::read(a.join("checkpoint.bin")).unwrap(), std::fs::read(c.join("checkpoint.bin")).unwrap());
+    // Another seed: different weights.
+    let d = dir.path().join("d");
+    run(&cfg, &d, false, |c| c.seed = 8).unwrap();
+    let pd = parts(&d);
+    let actor = |p: &[(String, Vec<u8>)]| p.iter().find(|x| x.0 == "agent.actor").unwrap().1.clone();
+    assert_ne!(actor(&pa), actor(&pd));
+}
+
+#[test]
+fn misuse_is_refused_without_touching_the_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = experiment(dir.path(), SMALL);
+    let out = dir.path().join("run");
+    run(&cfg, &out, false, |c| c.train.max_steps = 400).unwrap();
+    let before = std::fs::read(out.join("checkpoint.bin")).unwrap();
+    // A fresh run into a directory that holds one.
+    let e = run(&cfg, &out, false, |_| {}).unwrap_err().to_string();
+    assert!(e.contains("already holds a run") && e.contains("--resume"), "{e}");
+    // A resume with another config.
+    let e = run(&cfg, &out, true, |c| c.agent.actor_lr = 1e-3).unwrap_err().to_string();
+    assert!(e.contains("checkpoint.bin") && e.contains("agent.actor_lr"), "{e}");
+    // A damaged checkpoint.
+    let mut bad = before.clone();
+    let mid = bad.len() / 2;
+    bad[mid] ^= 0xFF;
+    std::fs::write(out.join("checkpoint.bin"), &bad).unwrap();
+    let e = run(&cfg, &out, true, |_| {}).unwrap_err().to_string();
+    assert!(e.contains("checkpoint.bin"), "{e}");
+    std::fs::write(out.join("checkpoint.bin"), &before).unwrap();
+    // learning_starts below the batch size.
+    let e = run(&cfg, &dir.path().join("x"), false, |c| c.train.learning_starts = 10).unwrap_err().to_string();
+    assert!(e.contains("train.learning_starts"), "{e}");
+    assert_eq!(std::fs::read(out.join("checkpoint.bin")).unwrap(), before);
+}
+
+#[test]
+fn learning_beats_a_random_policy_on_an_open_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let body = SMALL.replace("max_steps = 1200", "max_steps = 12000").replace("eval_scenarios = 8", "eval_scenarios = 50").replace("eval_interval = 600", "eval_interval = 0");
+    let cfg_path = experiment(dir.path(), &body);
+    let out = dir.path().join("run");
+    let summary = run(&cfg_path, &out, false, |_| {}).unwrap();
+    let trained = summary.last_eval.unwrap().success;
+    // The random policy on the same fixed scenarios.
+    let cfg = ExperimentConfig::load(&cfg_path).unwrap();
+    let worlds = load_train_worlds(&cfg, &cfg_path).unwrap();
+    let scenarios: Vec<_> = eval_scenarios(&cfg, &worlds).unwrap().into_iter().map(|(_, s)| s).collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let rollouts = rollout_scenarios(&make_env(&cfg, Arc::clone(&worlds[0])), &scenarios, cfg.env.max_steps, false, |_, n| {
+        Ok((0..2 * n).map(|_| rng.random_range(-1.0f32..=1.0)).collect())
+    })
+    .unwrap();
+    let random = outcome_rates(&rollouts).0;
+    // The trained policy, reloaded from its checkpoint, gives the same number.
+    let bundle = Bundle::read(&out.join("checkpoint.bin")).unwrap();
+    let agent = Agent::load_parts(11, &cfg.agent, &bundle, &out).unwrap();
+    let reloaded = prm_ddpg::train::evaluate(&agent, &cfg, &worlds, &eval_scenarios(&cfg, &worlds).unwrap(), 0).unwrap().success;
+    assert_eq!(reloaded, trained);
+    assert!(trained >= 0.6 && trained >= random + 0.4, "trained {trained} vs random {random}");
+}
