@@ -14,6 +14,7 @@ pub mod error;
 pub mod geometry;
 pub mod lidar;
 pub mod maps;
+pub mod planning;
 pub mod plot;
 pub mod robot;
 pub mod world;

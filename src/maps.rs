@@ -113,7 +113,7 @@ pub fn parse_toml_map(text: &str, path: &Path) -> Result<Map> {
 fn check_query_point(world: &World, key: &str, p: Option<Point>) -> Result<(), FieldError> {
     let Some(p) = p else { return Ok(()) };
     let shown = format!("[{}, {}]", p.x, p.y);
-    if !(p.x.is_finite() && p.y.is_finite()) || !world.contains(&p) {
+    if !(p.x.is_finite() && p.y.is_finite() && world.contains(&p)) {
         return Err(FieldError::new(
             key,
             shown,

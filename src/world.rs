@@ -338,6 +338,38 @@ impl World {
         })
     }
 
+    /// Clearance of the segment `a`-`b`: the smallest distance from any of its points to an
+    /// obstacle or the map border, metres; 0 if it touches or crosses an obstacle or leaves the
+    /// map; infinite only in an empty map of infinite size (never, in practice).
+    ///
+    /// Exact, so a path's minimum clearance does not depend on a sampling step: the wall
+    /// distance is a minimum of four affine functions inside the map (concave), so along a
+    /// segment it is smallest at an end; obstacle distances are exact segment-to-shape
+    /// distances, and only obstacles whose bounds come within the ends' clearance (an upper
+    /// bound on the answer) are visited.
+    pub fn segment_clearance(&self, a: &Point, b: &Point) -> Real {
+        let ends = self.clearance(a).min(self.clearance(b));
+        if ends <= 0.0 || a == b {
+            return ends.max(0.0);
+        }
+        let Some(c) = &self.compound else { return ends };
+        let mut best = ends;
+        let mut near = Aabb::new(a.inf(b), a.sup(b));
+        near.mins -= Vector::repeat(best);
+        near.maxs += Vector::repeat(best);
+        let segment = Segment::new(*a, *b);
+        let identity = Isometry::identity();
+        for i in c.bvh().intersect_aabb(&near) {
+            let (iso, shape) = &c.shapes()[i as usize];
+            match query::distance(&identity, &segment, iso, shape.as_ref()) {
+                Ok(d) => best = best.min(d),
+                // parry supports every shape we build; treat the impossible case as contact.
+                Err(_) => return 0.0,
+            }
+        }
+        best.max(0.0)
+    }
+
     /// Distance along a ray from `origin` in direction `angle` (radians) to the first obstacle
     /// or wall, at most `max_range`; `None` if nothing is hit within it. A ray starting inside
     /// an obstacle or outside the map hits at distance 0.
@@ -387,5 +419,40 @@ impl World {
             }
         }
         (free as Real * cx * cy, cx.max(cy))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn segment_clearance_matches_hand_values() {
+        let w = World::new(
+            "t",
+            10.0,
+            6.0,
+            vec![
+                Obstacle::Rect { min: [4.0, 2.0], max: [6.0, 4.0] },
+                Obstacle::Circle { center: [8.0, 1.0], radius: 0.5 },
+            ],
+        )
+        .unwrap();
+        // Passing 1 m below the rectangle at y = 1, from x = 1 to x = 6.5: the rectangle is
+        // 1 m away, the bottom wall 1 m, the circle (8, 1; 0.5) is 1.5 - 0.5 = 1.0 from (6.5, 1).
+        let c = w.segment_clearance(&Point::new(1.0, 1.0), &Point::new(6.5, 1.0));
+        assert!((c - 1.0).abs() < 1e-9, "{c}");
+        // Above the rectangle at y = 5: the top wall is 1 m away, the rectangle 1 m.
+        let c = w.segment_clearance(&Point::new(4.5, 5.0), &Point::new(5.5, 5.5));
+        assert!((c - 0.5).abs() < 1e-9, "{c}");
+        // The minimum is inside the segment, not at an end: passing over the rectangle's corner.
+        let c = w.segment_clearance(&Point::new(2.0, 4.3), &Point::new(9.0, 4.3));
+        assert!((c - 0.3).abs() < 1e-9, "{c}");
+        // Crossing an obstacle or leaving the map: 0.
+        assert_eq!(w.segment_clearance(&Point::new(3.0, 3.0), &Point::new(7.0, 3.0)), 0.0);
+        assert_eq!(w.segment_clearance(&Point::new(1.0, 1.0), &Point::new(-1.0, 1.0)), 0.0);
+        // A degenerate segment is a point.
+        let p = Point::new(1.0, 1.0);
+        assert_eq!(w.segment_clearance(&p, &p), w.clearance(&p));
     }
 }

@@ -1,0 +1,162 @@
+//! Global planners and the paths they return: PRM, RRT (and RRT*), grid A*, the shortest-path
+//! reference, shortcut smoothing, path metrics and a pure pursuit follower.
+//!
+//! Every planner reads the [`World`](crate::world::World) with the robot's radius, checks
+//! every edge exactly with `World::segment_free` (never by sampling along it), takes its RNG
+//! from the caller, bounds every loop (iterations, nodes, cells or time) and returns a
+//! [`Plan`] whose [`PlanStatus`] tells solved, invalid start, invalid goal, no path and budget
+//! exhausted apart. A solved path starts at the query's start and ends at its goal.
+
+pub mod astar;
+pub mod config;
+mod graph;
+pub mod path;
+pub mod plan;
+pub mod prm;
+pub mod pursuit;
+pub mod reference;
+pub mod rrt;
+pub mod shortcut;
+mod spatial;
+
+use std::time::Instant;
+
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::Result;
+use crate::geometry::{Point, Real};
+use crate::world::World;
+
+pub use astar::{AstarConfig, GridAstar, OccupancyGrid};
+pub use config::{PlannerConfig, SmoothingConfig};
+pub use path::{CornerConfig, Path, PathMetrics, count_corners, simplify_rdp};
+pub use plan::{Plan, PlanStatus, check_query, point_problem};
+pub use prm::{Prm, PrmConfig};
+pub use pursuit::{Drive, DriveOutcome, PursuitConfig, pursue};
+pub use reference::{ReferenceConfig, reference_path};
+pub use rrt::{RrtConfig, RrtPlan, Tree, rrt};
+pub use shortcut::shortcut;
+
+/// The planners, by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PlannerKind {
+    /// Probabilistic roadmap, built for the query (see [`Prm`]).
+    Prm,
+    /// Rapidly-exploring random tree (see [`rrt()`]).
+    Rrt,
+    /// Grid A* (see [`GridAstar`]).
+    Astar,
+    /// The shortest-path reference (see [`reference_path`]).
+    Reference,
+}
+
+impl PlannerKind {
+    /// All planners, in the order summaries list them.
+    pub const ALL: [PlannerKind; 4] = [PlannerKind::Prm, PlannerKind::Rrt, PlannerKind::Astar, PlannerKind::Reference];
+
+    /// The lower-case name used on the command line and in JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlannerKind::Prm => "prm",
+            PlannerKind::Rrt => "rrt",
+            PlannerKind::Astar => "astar",
+            PlannerKind::Reference => "reference",
+        }
+    }
+
+    /// Whether the planner draws random numbers (the others ignore the RNG and `--runs`
+    /// repeats them identically).
+    pub fn is_random(self) -> bool {
+        matches!(self, PlannerKind::Prm | PlannerKind::Rrt)
+    }
+}
+
+impl std::fmt::Display for PlannerKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for PlannerKind {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        PlannerKind::ALL.into_iter().find(|k| k.name().eq_ignore_ascii_case(s)).ok_or_else(|| {
+            let names: Vec<&str> = PlannerKind::ALL.iter().map(|k| k.name()).collect();
+            format!("unknown planner {s:?}: use one of {}", names.join(", "))
+        })
+    }
+}
+
+/// One planner run from scratch, with what a picture of it needs.
+#[derive(Debug, Clone)]
+pub struct Planned {
+    /// Which planner ran.
+    pub kind: PlannerKind,
+    /// The plan; its path is smoothed when smoothing is enabled, and its time includes the
+    /// smoothing but not `setup_time_s`.
+    pub plan: Plan,
+    /// Length before smoothing, metres, when a path was found.
+    pub raw_length: Option<Real>,
+    /// Time spent before the query, seconds: the PRM roadmap build or the A* grid.
+    pub setup_time_s: Real,
+    /// Roadmap or tree edges (empty for A* and the reference).
+    pub graph: Vec<(Point, Point)>,
+    /// Roadmap nodes (empty for the others).
+    pub nodes: Vec<Point>,
+}
+
+impl Planned {
+    /// Setup plus query time, seconds: what one run from scratch costs.
+    pub fn total_time_s(&self) -> Real {
+        self.setup_time_s + self.plan.planning_time_s
+    }
+}
+
+/// Runs planner `kind` once from scratch (building its roadmap or grid) for a disc of
+/// `radius`, then smooths the path if `config.smoothing.enabled`.
+///
+/// Errors only when the planner cannot be set up on this map (a grid or visibility graph too
+/// large); a failed query is a [`Plan`] with its status.
+pub fn plan_once<R: Rng + ?Sized>(
+    kind: PlannerKind,
+    world: &World,
+    radius: Real,
+    config: &PlannerConfig,
+    start: &Point,
+    goal: &Point,
+    rng: &mut R,
+) -> Result<Planned> {
+    let (mut plan, setup_time_s, graph, nodes) = match kind {
+        PlannerKind::Prm => {
+            let mut prm = Prm::build(world, radius, &config.prm, rng);
+            let plan = prm.query(start, goal, rng);
+            (plan, prm.build_time_s(), prm.edges(), prm.nodes().to_vec())
+        }
+        PlannerKind::Rrt => {
+            let out = rrt(world, radius, start, goal, &config.rrt, rng);
+            (out.plan, 0.0, out.tree.edges(), Vec::new())
+        }
+        PlannerKind::Astar => {
+            let t = Instant::now();
+            let astar = GridAstar::new(world, radius, &config.astar)?;
+            let setup = t.elapsed().as_secs_f64();
+            (astar.plan(start, goal), setup, Vec::new(), Vec::new())
+        }
+        PlannerKind::Reference => {
+            (reference_path(world, radius, start, goal, &config.reference)?, 0.0, Vec::new(), Vec::new())
+        }
+    };
+    let raw_length = plan.path.as_ref().map(Path::length);
+    if config.smoothing.enabled
+        && let Some(path) = &plan.path
+    {
+        let t = Instant::now();
+        let smooth = shortcut(world, radius, path, config.smoothing.max_checks);
+        plan.planning_time_s += t.elapsed().as_secs_f64();
+        plan.path = Some(smooth);
+    }
+    Ok(Planned { kind, plan, raw_length, setup_time_s, graph, nodes })
+}

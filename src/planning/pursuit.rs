@@ -1,0 +1,228 @@
+//! Pure pursuit (Coulter 1992), as MathWorks' `controllerPurePursuit` that the paper's
+//! PRM and RRT baselines drive with: steer the robot along the arc through a point one
+//! lookahead distance ahead on the path, at a constant desired speed.
+//!
+//! The robot is the simulator's [`DiffDrive`] (exact arc kinematics, clamped commands), and a
+//! step collides when the robot's disc swept along the step's chord is not free
+//! ([`World::segment_free`]); a step's arc deviates from its chord by at most
+//! `v dt |w dt| / 8` (0.4 mm at 0.3 m/s, 1 rad/s, 0.1 s).
+//!
+//! The lookahead point is found from the robot's progress along the path, which only moves
+//! forward and only within one lookahead of where it was, so a path that passes near itself
+//! does not make the robot skip ahead.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{self, Validate};
+use crate::error::FieldError;
+use crate::geometry::{Point, Real};
+use crate::robot::{DiffDrive, Pose};
+use crate::world::World;
+
+use super::path::Path;
+
+/// `planner.pursuit`: the controller's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PursuitConfig {
+    /// Lookahead distance along the path, metres (MathWorks example: 1.5; shorter tracks
+    /// corners more tightly, longer drives smoother). Range 0.01 to 100.
+    pub lookahead: Real,
+    /// Desired forward speed, m/s (paper: 0.3, the robot's top speed). Range 0.001 to 100.
+    pub speed: Real,
+    /// Largest turn rate commanded, rad/s (paper: 1). Range 0.001 to 100.
+    pub max_angular: Real,
+    /// Arrival when the robot's centre is this close to the goal, metres (paper: 0.2).
+    /// Range 0.001 to 100.
+    pub goal_tolerance: Real,
+    /// Give up after this much simulated time, seconds (default 300: a 20 m x 15 m map's
+    /// paths take about a minute at 0.3 m/s). Range 0.1 to 100,000.
+    pub time_limit_s: Real,
+}
+
+impl Default for PursuitConfig {
+    fn default() -> Self {
+        Self { lookahead: 1.5, speed: 0.3, max_angular: 1.0, goal_tolerance: 0.2, time_limit_s: 300.0 }
+    }
+}
+
+impl Validate for PursuitConfig {
+    fn validate(&self) -> Result<(), FieldError> {
+        config::in_range("planner.pursuit.lookahead", self.lookahead, 0.01, 100.0)?;
+        config::in_range("planner.pursuit.speed", self.speed, 1e-3, 100.0)?;
+        config::in_range("planner.pursuit.max_angular", self.max_angular, 1e-3, 100.0)?;
+        config::in_range("planner.pursuit.goal_tolerance", self.goal_tolerance, 1e-3, 100.0)?;
+        config::in_range("planner.pursuit.time_limit_s", self.time_limit_s, 0.1, 100_000.0)?;
+        Ok(())
+    }
+}
+
+/// How a drive ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DriveOutcome {
+    /// The robot came within the goal tolerance without colliding.
+    Arrived,
+    /// The robot's disc hit an obstacle or the wall (the trajectory ends with that step).
+    Collided,
+    /// The time limit passed first.
+    TimedOut,
+}
+
+impl std::fmt::Display for DriveOutcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            DriveOutcome::Arrived => "arrived",
+            DriveOutcome::Collided => "collided",
+            DriveOutcome::TimedOut => "timed_out",
+        })
+    }
+}
+
+/// A simulated drive along a path.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Drive {
+    /// Poses from the start, one per control period.
+    pub trajectory: Vec<Pose>,
+    /// Distance driven, metres (the arcs' lengths).
+    pub length: Real,
+    /// Simulated time driven, seconds.
+    pub time_s: Real,
+    /// How it ended.
+    pub outcome: DriveOutcome,
+}
+
+impl Drive {
+    /// Arrival time, seconds, if the robot arrived.
+    pub fn arrival_time(&self) -> Option<Real> {
+        (self.outcome == DriveOutcome::Arrived).then_some(self.time_s)
+    }
+
+    /// Whether the drive ended in a collision.
+    pub fn collided(&self) -> bool {
+        self.outcome == DriveOutcome::Collided
+    }
+
+    /// The driven positions as a path (for metrics and pictures).
+    pub fn path(&self) -> Path {
+        Path::new(self.trajectory.iter().map(Pose::position).collect())
+    }
+}
+
+/// The path with its cumulative arc length, for progress and lookahead queries.
+struct Track<'a> {
+    pts: &'a [Point],
+    /// Arc length at each vertex.
+    cum: Vec<Real>,
+}
+
+impl Track<'_> {
+    fn total(&self) -> Real {
+        self.cum.last().copied().unwrap_or(0.0)
+    }
+
+    /// The point at arc length `s` (clamped to the path).
+    fn at(&self, s: Real) -> Point {
+        if self.pts.len() < 2 {
+            return self.pts[0];
+        }
+        let s = s.clamp(0.0, self.total());
+        let k = self.cum.partition_point(|&c| c <= s).clamp(1, self.pts.len() - 1);
+        let (a, b) = (self.pts[k - 1], self.pts[k]);
+        let len = self.cum[k] - self.cum[k - 1];
+        if len <= 0.0 { b } else { a + (b - a) * ((s - self.cum[k - 1]) / len) }
+    }
+
+    /// Arc length of the point nearest `p` among arc lengths in `[from, from + window]`.
+    fn progress(&self, p: &Point, from: Real, window: Real) -> Real {
+        let (mut best_s, mut best_d) = (from, Real::INFINITY);
+        for k in 1..self.pts.len() {
+            if self.cum[k] < from {
+                continue;
+            }
+            if self.cum[k - 1] > from + window {
+                break;
+            }
+            let (a, b) = (self.pts[k - 1], self.pts[k]);
+            let ab = b - a;
+            let len2 = ab.norm_squared();
+            let t = if len2 > 0.0 { ((p - a).dot(&ab) / len2).clamp(0.0, 1.0) } else { 0.0 };
+            let s = (self.cum[k - 1] + t * (self.cum[k] - self.cum[k - 1])).clamp(from, from + window);
+            let d = (self.at(s) - p).norm();
+            if d < best_d {
+                (best_s, best_d) = (s, d);
+            }
+        }
+        best_s
+    }
+}
+
+/// Drives `robot` from `start` along `path` with pure pursuit until it arrives at the path's
+/// end, collides, or runs out of time. An empty path means "stay": the goal is the start.
+///
+/// The command is `v = speed` and `w = v * 2 y / d^2` for the lookahead point at `(x, y)` in
+/// the robot frame and distance `d`, clamped to `max_angular` (and by the robot to its
+/// limits); a lookahead point behind the robot turns it at the full rate.
+pub fn pursue(world: &World, robot: &DiffDrive, path: &Path, start: Pose, config: &PursuitConfig) -> Drive {
+    let pts: Vec<Point> = if path.points.is_empty() { vec![start.position()] } else { path.points.clone() };
+    let goal = *pts.last().unwrap_or(&start.position());
+    let mut cum = Vec::with_capacity(pts.len());
+    let mut acc = 0.0;
+    for (k, p) in pts.iter().enumerate() {
+        if k > 0 {
+            acc += (p - pts[k - 1]).norm();
+        }
+        cum.push(acc);
+    }
+    let track = Track { pts: &pts, cum };
+    let dt = robot.config.dt;
+    let max_steps = (config.time_limit_s / dt).ceil() as usize;
+    let radius = robot.radius();
+    let mut pose = start;
+    let mut trajectory = vec![pose];
+    let mut length = 0.0;
+    let mut s = 0.0;
+    let finish = |trajectory: Vec<Pose>, length: Real, steps: usize, outcome| Drive {
+        trajectory,
+        length,
+        time_s: steps as Real * dt,
+        outcome,
+    };
+    if !world.is_free(&pose.position(), radius) {
+        return finish(trajectory, 0.0, 0, DriveOutcome::Collided);
+    }
+    for step in 0..max_steps {
+        let here = pose.position();
+        if (here - goal).norm() <= config.goal_tolerance {
+            return finish(trajectory, length, step, DriveOutcome::Arrived);
+        }
+        s = track.progress(&here, s, config.lookahead);
+        let target = track.at(s + config.lookahead);
+        let (c, sn) = (pose.theta.cos(), pose.theta.sin());
+        let (gx, gy) = (target.x - here.x, target.y - here.y);
+        let (lx, ly) = (c * gx + sn * gy, -sn * gx + c * gy);
+        let d2 = lx * lx + ly * ly;
+        let v = config.speed;
+        let w = if lx < 0.0 {
+            config.max_angular * if ly < 0.0 { -1.0 } else { 1.0 }
+        } else if d2 > 0.0 {
+            (v * 2.0 * ly / d2).clamp(-config.max_angular, config.max_angular)
+        } else {
+            0.0
+        };
+        let (v, _) = robot.clamp(v, w);
+        let next = robot.step(pose, v, w);
+        length += v * dt;
+        trajectory.push(next);
+        if !world.segment_free(&here, &next.position(), radius) {
+            return finish(trajectory, length, step + 1, DriveOutcome::Collided);
+        }
+        pose = next;
+    }
+    let outcome = if (pose.position() - goal).norm() <= config.goal_tolerance {
+        DriveOutcome::Arrived
+    } else {
+        DriveOutcome::TimedOut
+    };
+    finish(trajectory, length, max_steps, outcome)
+}
