@@ -9,6 +9,7 @@ use crate::geometry::{Point, parse_numbers, parse_point};
 use crate::robot::Pose;
 
 pub mod map;
+pub mod plan;
 
 /// prm-ddpg: train and evaluate hybrid PRM + DDPG navigation for a differential-drive robot.
 #[derive(Debug, Parser)]
@@ -25,12 +26,15 @@ pub enum Command {
     /// Inspect and draw map files.
     #[command(subcommand)]
     Map(map::MapCommand),
+    /// Plan a path with a classical planner (prm, rrt, astar, reference) and optionally drive it.
+    Plan(plan::PlanArgs),
 }
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Map(cmd) => map::run(cmd),
+        Command::Plan(args) => plan::run(args),
     }
 }
 
