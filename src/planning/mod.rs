@@ -1,7 +1,7 @@
 //! Global planners and the paths they return: PRM, RRT (and RRT*), grid A*, the shortest-path
 //! reference, shortcut smoothing, path metrics and a pure pursuit follower.
 //!
-//! Every planner reads the [`World`](crate::world::World) with the robot's radius, checks
+//! Every planner reads the [`World`] with the robot's radius, checks
 //! every edge exactly with `World::segment_free` (never by sampling along it), takes its RNG
 //! from the caller, bounds every loop (iterations, nodes, cells or time) and returns a
 //! [`Plan`] whose [`PlanStatus`] tells solved, invalid start, invalid goal, no path and budget

@@ -24,7 +24,7 @@ use super::spatial::PointGrid;
 
 /// Rejection-sampling attempts allowed per wanted node before sampling gives up: a map whose
 /// free space is under 0.1% of its area is better planned on a grid.
-const SAMPLE_ATTEMPTS_PER_NODE: usize = 1000;
+pub const SAMPLE_ATTEMPTS_PER_NODE: usize = 1000;
 /// Largest node limit accepted; a roadmap of a million nodes has tens of millions of edges.
 const MAX_NODE_LIMIT: usize = 1_000_000;
 /// Dimension of the configuration space (x, y), for the PRM* radius.

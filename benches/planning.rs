@@ -1,0 +1,82 @@
+//! Planner speed on the paper's maps: PRM build and query, RRT, grid A*, the reference.
+//!
+//! Sampling planners draw from one RNG that advances across iterations, so each iteration is a
+//! different roadmap or tree and the median is over seeds, the way sampling planners are
+//! compared.
+
+use std::hint::black_box;
+use std::path::Path;
+use std::time::Duration;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use prm_ddpg::maps::load_map;
+use prm_ddpg::planning::{AstarConfig, GridAstar, Prm, PrmConfig, ReferenceConfig, RrtConfig, reference_path, rrt};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// Robot radius of the paper, metres.
+const RADIUS: f64 = 0.2;
+
+fn bench_planning(c: &mut Criterion) {
+    for name in ["fe", "se"] {
+        let map = load_map(Path::new(name)).expect("built-in map");
+        let world = &map.world;
+        let (start, goal) = (map.start.expect("start"), map.goal.expect("goal"));
+        for nodes in [100usize, 1000] {
+            let config = PrmConfig { nodes, max_nodes: nodes.max(1000), ..PrmConfig::default() };
+            let mut rng = ChaCha8Rng::seed_from_u64(1);
+            c.bench_function(&format!("prm_build_{nodes}_{name}"), |b| {
+                b.iter(|| black_box(Prm::build(world, RADIUS, &config, &mut rng).edge_count()))
+            });
+        }
+        // A 100-node roadmap that answers the default query without growing, queried again
+        // and again (start and goal are linked in and removed each time).
+        let config = PrmConfig::default();
+        let mut prm = (0..)
+            .find_map(|seed| {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                let mut prm = Prm::build(world, RADIUS, &config, &mut rng);
+                let plan = prm.query(&start, &goal, &mut rng);
+                (plan.status.is_solved() && prm.nodes().len() == config.nodes).then_some(prm)
+            })
+            .expect("some seed solves");
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        c.bench_function(&format!("prm_query_100_{name}"), |b| {
+            b.iter(|| black_box(prm.query(&start, &goal, &mut rng).status))
+        });
+        let rrt_config = RrtConfig::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        c.bench_function(&format!("rrt_{name}"), |b| {
+            b.iter(|| black_box(rrt(world, RADIUS, &start, &goal, &rrt_config, &mut rng).plan.status))
+        });
+    }
+    let map = load_map(Path::new("fe")).expect("built-in map");
+    let world = &map.world;
+    let (start, goal) = (map.start.expect("start"), map.goal.expect("goal"));
+    let astar_config = AstarConfig::default();
+    c.bench_function("astar_grid_and_query_fe_0.05", |b| {
+        b.iter(|| {
+            let astar = GridAstar::new(world, RADIUS, &astar_config).expect("grid");
+            black_box(astar.plan(&start, &goal).status)
+        })
+    });
+    c.bench_function("astar_grid_fe_0.05", |b| {
+        b.iter(|| black_box(GridAstar::new(world, RADIUS, &astar_config).expect("grid").grid().free_cells()))
+    });
+    let astar = GridAstar::new(world, RADIUS, &astar_config).expect("grid");
+    c.bench_function("astar_query_fe_0.05", |b| b.iter(|| black_box(astar.plan(&start, &goal).status)));
+    let reference_config = ReferenceConfig::default();
+    c.bench_function("reference_fe", |b| {
+        b.iter(|| black_box(reference_path(world, RADIUS, &start, &goal, &reference_config).expect("ref").status))
+    });
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default()
+        .sample_size(30)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(2));
+    targets = bench_planning
+}
+criterion_main!(benches);
