@@ -459,3 +459,47 @@ fn planner_config_rejects_bad_values() {
     assert_eq!((c.prm.nodes, c.prm.connection_distance, c.pursuit.lookahead), (50, 3.0, 1.0));
     assert!(toml::from_str::<PlannerConfig>("[prm]\nnodez = 50\n").is_err());
 }
+
+#[test]
+fn exact_min_clearance_agrees_with_dense_sampling() {
+    let m = map("se");
+    let (s, g) = query(&m);
+    for seed in 0..5 {
+        let path = rrt(&m.world, R, &s, &g, &RrtConfig::default(), &mut rng(seed)).plan.path.unwrap();
+        let exact = path.min_clearance(&m.world);
+        let mut sampled = Real::INFINITY;
+        for w in path.points.windows(2) {
+            let n = ((w[1] - w[0]).norm() / 1e-3).ceil() as usize;
+            for k in 0..=n {
+                sampled = sampled.min(m.world.clearance(&(w[0] + (w[1] - w[0]) * (k as Real / n as Real))));
+            }
+        }
+        // Sampling can only miss the minimum, by at most half a step.
+        assert!(exact <= sampled + 1e-12 && exact >= sampled - 5e-4, "seed {seed}: {exact} vs {sampled}");
+    }
+}
+
+#[test]
+fn reference_handles_polygons_and_obstacles_on_the_wall() {
+    let w = World::new(
+        "poly",
+        12.0,
+        8.0,
+        vec![
+            // Clockwise input is fine.
+            Obstacle::Polygon { points: vec![[4.0, 1.0], [5.0, 6.0], [6.0, 1.5]] },
+            Obstacle::Rect { min: [8.0, 0.0], max: [9.0, 5.0] },
+            Obstacle::Circle { center: [2.5, 6.0], radius: 0.8 },
+        ],
+    )
+    .unwrap();
+    let (s, g) = (Point::new(1.0, 1.0), Point::new(11.0, 1.0));
+    let plan = reference_path(&w, R, &s, &g, &ReferenceConfig::default()).unwrap();
+    let path = plan.path.expect("solves");
+    assert_valid(&w, &path, &s, &g, "reference on polygons");
+    let astar = GridAstar::new(&w, R, &AstarConfig { connectivity: 16, ..AstarConfig::default() }).unwrap();
+    let grid_path = astar.plan(&s, &g).path.expect("astar solves");
+    assert!(path.length() <= grid_path.length(), "{} > {}", path.length(), grid_path.length());
+    // And no shortcut of it exists.
+    assert!(shortcut(&w, R, &path, 10_000).length() >= path.length() - 1e-9);
+}
