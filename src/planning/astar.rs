@@ -60,6 +60,13 @@ impl Validate for AstarConfig {
     }
 }
 
+/// The largest `f32` not above `x` (for `x >= 0`), so a stored clearance bound never claims more
+/// than the `f64` computation proved.
+fn round_down(x: Real) -> f32 {
+    let f = x as f32;
+    if f as Real > x { f.next_down() } else { f }
+}
+
 /// Moves of the 16-neighbourhood; the first 8 are the 8-neighbourhood.
 const MOVES: [(i32, i32); 16] = [
     (1, 0),
@@ -129,13 +136,12 @@ impl OccupancyGrid {
         let m = world.clearance(&Point::new(cx, cy)) - self.radius;
         self.queries += 1;
         if size == 1 {
-            self.margin[j0 * self.nx + i0] = if m >= -CONTACT_TOLERANCE { m.max(0.0) as f32 } else { BLOCKED };
+            self.margin[j0 * self.nx + i0] = if m >= -CONTACT_TOLERANCE { round_down(m.max(0.0)) } else { BLOCKED };
             return;
         }
         // clearance(c) >= clearance(centre) - |c - centre| (1-Lipschitz), and <= + |c - centre|.
         if m - half_diag > 0.0 {
-            // Round the bound down so the f32 never claims more than the f64 proved.
-            let lower = ((m - half_diag) as f32).max(0.0) * (1.0 - f32::EPSILON);
+            let lower = round_down(m - half_diag);
             for j in j0..j1 {
                 self.margin[j * self.nx + i0..j * self.nx + i1].fill(lower);
             }
