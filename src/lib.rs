@@ -15,6 +15,7 @@ pub mod error;
 pub mod geometry;
 pub mod lidar;
 pub mod maps;
+pub mod planning;
 pub mod plot;
 pub mod rl;
 pub mod rng;

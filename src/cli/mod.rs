@@ -10,6 +10,7 @@ use crate::robot::Pose;
 
 pub mod map;
 pub mod train;
+pub mod plan;
 
 /// prm-ddpg: train and evaluate hybrid PRM + DDPG navigation for a differential-drive robot.
 #[derive(Debug, Parser)]
@@ -28,6 +29,8 @@ pub enum Command {
     Map(map::MapCommand),
     /// Train a DDPG agent (progress bar, logs, checkpoints; --resume continues exactly).
     Train(train::TrainArgs),
+    /// Plan a path with a classical planner (prm, rrt, astar, reference) and optionally drive it.
+    Plan(plan::PlanArgs),
 }
 
 /// Runs a parsed command line.
@@ -35,6 +38,7 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Map(cmd) => map::run(cmd),
         Command::Train(args) => train::run(args),
+        Command::Plan(args) => plan::run(args),
     }
 }
 
