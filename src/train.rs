@@ -27,7 +27,9 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{self, ExperimentConfig, Validate};
-use crate::env::{EpisodeSummary, NavEnv, Outcome, Scenario, StepResult, VecEnv, VecEnvState, outcome_rates, rollout_scenarios};
+use crate::env::{
+    EpisodeSummary, NavEnv, Outcome, Scenario, StepResult, VecEnv, VecEnvState, outcome_rates, rollout_scenarios,
+};
 use crate::error::{Error, FieldError, Result};
 use crate::lidar::Lidar;
 use crate::maps::load_map;
@@ -43,6 +45,9 @@ use crate::world::World;
 pub const TRAIN_STATE_VERSION: u32 = 1;
 /// Name of the checkpoint file in a run directory.
 pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
+/// Name of the best policy so far (by periodic evaluation) in a run directory: the agent's
+/// parts and the config, no replay buffer or trainer state.
+pub const BEST_FILE: &str = "best.bin";
 /// Name of the resolved config in a run directory.
 pub const CONFIG_FILE: &str = "config.toml";
 /// Action dimension: (v, w).
@@ -107,7 +112,9 @@ impl Validate for TrainConfig {
             return Err(FieldError::new("train.max_steps", 0, "must be at least 1"));
         }
         config::in_range("train.updates_per_step", self.updates_per_step, 0.0, 64.0)?;
-        for (key, v) in [("train.log_interval", self.log_interval), ("train.checkpoint_interval", self.checkpoint_interval)] {
+        for (key, v) in
+            [("train.log_interval", self.log_interval), ("train.checkpoint_interval", self.checkpoint_interval)]
+        {
             if v == 0 {
                 return Err(FieldError::new(key, v, "must be at least 1"));
             }
@@ -186,6 +193,7 @@ struct TrainState {
     envs: VecEnvState,
     window: VecDeque<(f64, bool)>,
     last_eval: Option<EvalPoint>,
+    best_eval: Option<EvalPoint>,
 }
 
 /// Options of one invocation that are not part of the experiment.
@@ -226,7 +234,13 @@ pub fn make_env(cfg: &ExperimentConfig, world: Arc<World>) -> NavEnv {
 }
 
 /// Runs the agent deterministically (no noise) on `scenarios`.
-pub fn evaluate(agent: &Agent, cfg: &ExperimentConfig, worlds: &[Arc<World>], scenarios: &[(usize, Scenario)], step: u64) -> Result<EvalPoint> {
+pub fn evaluate(
+    agent: &Agent,
+    cfg: &ExperimentConfig,
+    worlds: &[Arc<World>],
+    scenarios: &[(usize, Scenario)],
+    step: u64,
+) -> Result<EvalPoint> {
     let mut all = Vec::with_capacity(scenarios.len());
     for (m, world) in worlds.iter().enumerate() {
         let mine: Vec<Scenario> = scenarios.iter().filter(|(k, _)| *k == m).map(|(_, s)| *s).collect();
@@ -246,7 +260,8 @@ pub fn load_train_worlds(cfg: &ExperimentConfig, config_path: &Path) -> Result<V
 /// The first key whose value differs between two configs (dotted), ignoring the keys a
 /// resume may change: the stopping criteria.
 fn first_difference(a: &toml::Value, b: &toml::Value, prefix: &str) -> Option<String> {
-    const RESUMABLE: [&str; 4] = ["train.max_steps", "train.max_episodes", "train.stop_mean_reward", "train.stop_success_rate"];
+    const RESUMABLE: [&str; 4] =
+        ["train.max_steps", "train.max_episodes", "train.stop_mean_reward", "train.stop_success_rate"];
     if RESUMABLE.contains(&prefix) {
         return None;
     }
@@ -296,7 +311,8 @@ pub fn train(cfg: ExperimentConfig, config_path: &Path, opts: &RunOptions) -> Re
         .in_file(config_path));
     }
     let worlds = load_train_worlds(&cfg, config_path)?;
-    let mut trainer = if opts.resume { Trainer::resume(cfg, worlds, &opts.out)? } else { Trainer::fresh(cfg, worlds, &opts.out)? };
+    let mut trainer =
+        if opts.resume { Trainer::resume(cfg, worlds, &opts.out)? } else { Trainer::fresh(cfg, worlds, &opts.out)? };
     trainer.run(opts.quiet)
 }
 
@@ -328,6 +344,7 @@ impl Trainer {
             envs: envs.state(),
             window: VecDeque::new(),
             last_eval: None,
+            best_eval: None,
         };
         crate::rl::checkpoint::write_atomic(&out.join(CONFIG_FILE), to_toml(&cfg)?.as_bytes())?;
         for (file, header) in [
@@ -366,7 +383,9 @@ impl Trainer {
         {
             return Err(Error::checkpoint(
                 &path,
-                format!("was trained with a different `{key}` than the config given now; an exact resume needs the same config (only train.max_steps, train.max_episodes and the stop thresholds may change)"),
+                format!(
+                    "was trained with a different `{key}` than the config given now; an exact resume needs the same config (only train.max_steps, train.max_episodes and the stop thresholds may change)"
+                ),
             ));
         }
         let obs_dim = crate::env::obs_dim(cfg.lidar.beams);
@@ -374,7 +393,10 @@ impl Trainer {
         let state: TrainState = serde_json::from_slice(bundle.require("train.state", &path)?)
             .map_err(|e| Error::checkpoint(&path, format!("part train.state does not parse: {e}")))?;
         if state.version != TRAIN_STATE_VERSION {
-            return Err(Error::checkpoint(&path, format!("train.state has format version {}, this build reads {TRAIN_STATE_VERSION}", state.version)));
+            return Err(Error::checkpoint(
+                &path,
+                format!("train.state has format version {}, this build reads {TRAIN_STATE_VERSION}", state.version),
+            ));
         }
         let replay = match bundle.get("train.replay") {
             Some(bytes) => ReplayBuffer::from_bytes(bytes, &path)?,
@@ -400,7 +422,8 @@ impl Trainer {
         self.agent.save_parts(&mut bundle)?;
         self.state.noise = self.noise.state().clone();
         self.state.envs = self.envs.state();
-        let state = serde_json::to_vec(&self.state).map_err(|e| Error::Usage(format!("cannot serialise the training state: {e}")))?;
+        let state = serde_json::to_vec(&self.state)
+            .map_err(|e| Error::Usage(format!("cannot serialise the training state: {e}")))?;
         bundle.insert("train.state", state);
         bundle.insert("train.config", to_toml(&self.cfg)?.into_bytes());
         if self.cfg.train.save_replay {
@@ -432,7 +455,10 @@ impl Trainer {
             // Collect: one batched actor forward for all environments, plus exploration.
             obs.copy_from_slice(self.envs.observations());
             if obs.iter().any(|v| !v.is_finite()) {
-                return Err(Error::Numerical(format!("an observation is not finite at step {}; the last checkpoint is kept", self.state.steps)));
+                return Err(Error::Numerical(format!(
+                    "an observation is not finite at step {}; the last checkpoint is kept",
+                    self.state.steps
+                )));
             }
             if self.state.steps < self.cfg.agent.warmup_steps as u64 {
                 for a in actions.iter_mut() {
@@ -478,7 +504,9 @@ impl Trainer {
                     self.state.update_credit -= 1.0;
                     self.replay.sample_into(&mut self.state.replay_rng, self.cfg.agent.batch_size, &mut batch)?;
                     let s = self.agent.update(&batch).map_err(|e| match e {
-                        Error::Numerical(m) => Error::Numerical(format!("{m} at step {}; the last checkpoint is kept", self.state.steps)),
+                        Error::Numerical(m) => {
+                            Error::Numerical(format!("{m} at step {}; the last checkpoint is kept", self.state.steps))
+                        }
                         other => other,
                     })?;
                     interval.add(s.critic_loss, s.actor_loss, s.mean_q);
@@ -497,7 +525,7 @@ impl Trainer {
             if tc.eval_interval > 0 && crossed(steps, n as u64, tc.eval_interval) {
                 let e = evaluate(&self.agent, &self.cfg, &self.worlds, &self.eval_set, steps)?;
                 logs.eval(&e)?;
-                self.state.last_eval = Some(e);
+                self.record_eval(e)?;
             }
             // Checkpoint.
             if crossed(steps, n as u64, tc.checkpoint_interval) {
@@ -510,7 +538,7 @@ impl Trainer {
         if self.state.last_eval.is_none_or(|e| e.step != self.state.steps) {
             let e = evaluate(&self.agent, &self.cfg, &self.worlds, &self.eval_set, self.state.steps)?;
             logs.eval(&e)?;
-            self.state.last_eval = Some(e);
+            self.record_eval(e)?;
         }
         logs.flush()?;
         self.checkpoint()?;
@@ -523,6 +551,18 @@ impl Trainer {
             last_eval: self.state.last_eval,
             seconds: started.elapsed().as_secs_f64(),
         })
+    }
+
+    /// Remembers an evaluation and writes [`BEST_FILE`] when it beats the best so far (more
+    /// successes, then fewer collisions).
+    fn record_eval(&mut self, e: EvalPoint) -> Result<()> {
+        self.state.last_eval = Some(e);
+        let better = self.state.best_eval.is_none_or(|b| (e.success, -e.collision) > (b.success, -b.collision));
+        if better {
+            self.state.best_eval = Some(e);
+            write_policy(&self.agent, &self.cfg, &e, &self.out.join(BEST_FILE))?;
+        }
+        Ok(())
     }
 
     fn window_mean(&self) -> (f64, f64) {
@@ -561,6 +601,28 @@ impl Trainer {
         let eval = self.state.last_eval.map(|e| format!(" | eval {:.0}%", 100.0 * e.success)).unwrap_or_default();
         format!("ep {} | R{} {:.1} | succ {:.0}%{}", self.state.episodes, self.cfg.train.window, r, 100.0 * s, eval)
     }
+}
+
+/// Writes a policy file: the agent's parts, the config and the evaluation that chose it.
+pub fn write_policy(agent: &Agent, cfg: &ExperimentConfig, eval: &EvalPoint, path: &Path) -> Result<()> {
+    let mut bundle = Bundle::new();
+    agent.save_parts(&mut bundle)?;
+    bundle.insert("train.config", to_toml(cfg)?.into_bytes());
+    let e = serde_json::to_vec(eval).map_err(|e| Error::Usage(format!("cannot serialise the evaluation: {e}")))?;
+    bundle.insert("policy.eval", e);
+    bundle.write(path)
+}
+
+/// Loads the agent and its config from a policy or checkpoint file.
+pub fn load_policy(path: &Path) -> Result<(Agent, ExperimentConfig)> {
+    let bundle = Bundle::read(path)?;
+    let text = std::str::from_utf8(bundle.require("train.config", path)?)
+        .map_err(|_| Error::checkpoint(path, "part train.config is not UTF-8 text"))?;
+    let cfg: ExperimentConfig =
+        toml::from_str(text).map_err(|e| Error::checkpoint(path, format!("part train.config does not parse: {e}")))?;
+    cfg.validate().map_err(|e| Error::checkpoint(path, format!("part train.config: {e}")))?;
+    let agent = Agent::load_parts(crate::env::obs_dim(cfg.lidar.beams), &cfg.agent, &bundle, path)?;
+    Ok((agent, cfg))
 }
 
 /// Whether the step counter crossed a multiple of `every` in the last increment of `n`.
@@ -610,7 +672,11 @@ struct Logs {
 }
 
 fn append(path: PathBuf) -> Result<(PathBuf, std::io::BufWriter<std::fs::File>)> {
-    let f = std::fs::OpenOptions::new().append(true).create(true).open(&path).map_err(|e| Error::io(&path, "cannot open log", e))?;
+    let f = std::fs::OpenOptions::new()
+        .append(true)
+        .create(true)
+        .open(&path)
+        .map_err(|e| Error::io(&path, "cannot open log", e))?;
     Ok((path, std::io::BufWriter::new(f)))
 }
 
@@ -620,21 +686,40 @@ fn write_row(log: &mut (PathBuf, std::io::BufWriter<std::fs::File>), row: std::f
 
 impl Logs {
     fn open(dir: &Path) -> Result<Self> {
-        Ok(Self { episodes: append(dir.join("episodes.csv"))?, train: append(dir.join("train.csv"))?, eval: append(dir.join("eval.csv"))? })
+        Ok(Self {
+            episodes: append(dir.join("episodes.csv"))?,
+            train: append(dir.join("train.csv"))?,
+            eval: append(dir.join("eval.csv"))?,
+        })
     }
 
     fn episode(&mut self, episode: u64, step: u64, ep: &EpisodeSummary, (mean, _): (f64, f64)) -> Result<()> {
-        write_row(&mut self.episodes, format_args!("{episode},{step},{:.4},{mean:.4},{},{},{}", ep.reward, ep.length, ep.outcome.as_str(), ep.map))
+        write_row(
+            &mut self.episodes,
+            format_args!(
+                "{episode},{step},{:.4},{mean:.4},{},{},{}",
+                ep.reward,
+                ep.length,
+                ep.outcome.as_str(),
+                ep.map
+            ),
+        )
     }
 
     fn interval(&mut self, step: u64, updates: u64, i: &Interval, noise_std: f64, rate: f64) -> Result<()> {
         let n = i.n.max(1) as f64;
         let actor = if i.actor_n > 0 { format!("{:.6}", i.actor / i.actor_n as f64) } else { String::new() };
-        write_row(&mut self.train, format_args!("{step},{updates},{:.6},{actor},{:.6},{noise_std:.6},{rate:.1}", i.critic / n, i.q / n))
+        write_row(
+            &mut self.train,
+            format_args!("{step},{updates},{:.6},{actor},{:.6},{noise_std:.6},{rate:.1}", i.critic / n, i.q / n),
+        )
     }
 
     fn eval(&mut self, e: &EvalPoint) -> Result<()> {
-        write_row(&mut self.eval, format_args!("{},{:.4},{:.4},{:.4},{:.4}", e.step, e.success, e.collision, e.timeout, e.mean_reward))
+        write_row(
+            &mut self.eval,
+            format_args!("{},{:.4},{:.4},{:.4},{:.4}", e.step, e.success, e.collision, e.timeout, e.mean_reward),
+        )
     }
 
     fn flush(&mut self) -> Result<()> {

@@ -41,7 +41,12 @@ eval_scenarios = 8
 checkpoint_interval = 400
 "#;
 
-fn run(cfg_path: &Path, out: &Path, resume: bool, edit: impl FnOnce(&mut ExperimentConfig)) -> prm_ddpg::Result<prm_ddpg::train::TrainSummary> {
+fn run(
+    cfg_path: &Path,
+    out: &Path,
+    resume: bool,
+    edit: impl FnOnce(&mut ExperimentConfig),
+) -> prm_ddpg::Result<prm_ddpg::train::TrainSummary> {
     let mut cfg = ExperimentConfig::load(cfg_path)?;
     edit(&mut cfg);
     train(cfg, cfg_path, &RunOptions { out: out.to_path_buf(), resume, quiet: true })
@@ -74,7 +79,11 @@ fn resume_continues_bit_for_bit_and_runs_reproduce() {
     }
     // The logs read as one run.
     for log in ["episodes.csv", "eval.csv"] {
-        assert_eq!(std::fs::read_to_string(a.join(log)).unwrap(), std::fs::read_to_string(b.join(log)).unwrap(), "{log}");
+        assert_eq!(
+            std::fs::read_to_string(a.join(log)).unwrap(),
+            std::fs::read_to_string(b.join(log)).unwrap(),
+            "{log}"
+        );
     }
     // Same seed, same config: byte-identical checkpoint.
     run(&cfg, &c, false, |_| {}).unwrap();
@@ -117,8 +126,29 @@ fn misuse_is_refused_without_touching_the_checkpoint() {
 #[test]
 fn learning_beats_a_random_policy_on_an_open_map() {
     let dir = tempfile::tempdir().unwrap();
-    let body = SMALL.replace("max_steps = 1200", "max_steps = 12000").replace("eval_scenarios = 8", "eval_scenarios = 50").replace("eval_interval = 600", "eval_interval = 0");
-    let cfg_path = experiment(dir.path(), &body);
+    // The default reward with a stronger progress term, which learns fastest on an open map.
+    let body = r#"
+seed = 7
+[map]
+train = ["open.toml"]
+[scenario]
+min_distance = 1.0
+max_distance = 4.0
+[env]
+max_steps = 200
+[reward]
+progress = 20.0
+[agent]
+buffer_capacity = 50000
+warmup_steps = 2000
+[train]
+n_envs = 8
+max_steps = 12000
+learning_starts = 2000
+eval_interval = 0
+eval_scenarios = 50
+"#;
+    let cfg_path = experiment(dir.path(), body);
     let out = dir.path().join("run");
     let summary = run(&cfg_path, &out, false, |_| {}).unwrap();
     let trained = summary.last_eval.unwrap().success;
@@ -127,15 +157,17 @@ fn learning_beats_a_random_policy_on_an_open_map() {
     let worlds = load_train_worlds(&cfg, &cfg_path).unwrap();
     let scenarios: Vec<_> = eval_scenarios(&cfg, &worlds).unwrap().into_iter().map(|(_, s)| s).collect();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-    let rollouts = rollout_scenarios(&make_env(&cfg, Arc::clone(&worlds[0])), &scenarios, cfg.env.max_steps, false, |_, n| {
-        Ok((0..2 * n).map(|_| rng.random_range(-1.0f32..=1.0)).collect())
-    })
-    .unwrap();
+    let rollouts =
+        rollout_scenarios(&make_env(&cfg, Arc::clone(&worlds[0])), &scenarios, cfg.env.max_steps, false, |_, n| {
+            Ok((0..2 * n).map(|_| rng.random_range(-1.0f32..=1.0)).collect())
+        })
+        .unwrap();
     let random = outcome_rates(&rollouts).0;
     // The trained policy, reloaded from its checkpoint, gives the same number.
     let bundle = Bundle::read(&out.join("checkpoint.bin")).unwrap();
     let agent = Agent::load_parts(11, &cfg.agent, &bundle, &out).unwrap();
-    let reloaded = prm_ddpg::train::evaluate(&agent, &cfg, &worlds, &eval_scenarios(&cfg, &worlds).unwrap(), 0).unwrap().success;
+    let reloaded =
+        prm_ddpg::train::evaluate(&agent, &cfg, &worlds, &eval_scenarios(&cfg, &worlds).unwrap(), 0).unwrap().success;
     assert_eq!(reloaded, trained);
     assert!(trained >= 0.6 && trained >= random + 0.4, "trained {trained} vs random {random}");
 }

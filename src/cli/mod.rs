@@ -9,8 +9,8 @@ use crate::geometry::{Point, parse_numbers, parse_point};
 use crate::robot::Pose;
 
 pub mod map;
-pub mod train;
 pub mod plan;
+pub mod train;
 
 /// prm-ddpg: train and evaluate hybrid PRM + DDPG navigation for a differential-drive robot.
 #[derive(Debug, Parser)]

@@ -38,23 +38,40 @@ pub fn run(args: TrainArgs) -> Result<()> {
     let (out, resume) = match (&args.resume, &args.out) {
         (Some(dir), _) => {
             if !dir.join(crate::train::CHECKPOINT_FILE).exists() {
-                return Err(Error::Usage(format!("--resume {}: no {} there; pass the run directory of an earlier `train`", dir.display(), crate::train::CHECKPOINT_FILE)));
+                return Err(Error::Usage(format!(
+                    "--resume {}: no {} there; pass the run directory of an earlier `train`",
+                    dir.display(),
+                    crate::train::CHECKPOINT_FILE
+                )));
             }
             (dir.clone(), true)
         }
         (None, Some(dir)) => (dir.clone(), false),
         (None, None) => {
-            let stem = args.config.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
+            let stem =
+                args.config.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
             (PathBuf::from("runs").join(format!("{stem}-seed{}", cfg.seed)), false)
         }
     };
     if !args.quiet {
-        println!("{} {} (config {})", if resume { "resuming" } else { "training into" }, out.display(), args.config.display());
+        println!(
+            "{} {} (config {})",
+            if resume { "resuming" } else { "training into" },
+            out.display(),
+            args.config.display()
+        );
     }
     let s = train(cfg, &args.config, &RunOptions { out: out.clone(), resume, quiet: args.quiet })?;
     let eval = s
         .last_eval
-        .map(|e| format!(", eval success {:.1}% collision {:.1}% timeout {:.1}%", 100.0 * e.success, 100.0 * e.collision, 100.0 * e.timeout))
+        .map(|e| {
+            format!(
+                ", eval success {:.1}% collision {:.1}% timeout {:.1}%",
+                100.0 * e.success,
+                100.0 * e.collision,
+                100.0 * e.timeout
+            )
+        })
         .unwrap_or_default();
     println!(
         "stopped ({:?}) after {} steps, {} episodes, {} updates in {:.0} s ({:.0} steps/s){eval}; checkpoint {}",

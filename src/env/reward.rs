@@ -25,11 +25,14 @@ pub struct RewardConfig {
     pub turn: f64,
     /// Added: reward per metre of progress toward the goal in one step. Default 10.
     pub progress: f64,
-    /// Added: one-off reward for reaching the goal. Default 10.
+    /// Added: one-off reward for reaching the goal. Default 50.
     pub goal_bonus: f64,
-    /// Added: one-off penalty (subtracted) for a collision. Default 10.
+    /// Added: one-off penalty (subtracted) for a collision. Default 50: with the step penalty
+    /// a crash must cost more than wandering until the time limit, or the agent learns to crash.
     pub collision_penalty: f64,
-    /// Added: constant penalty per step, pushing toward short arrival times. Default 0.
+    /// Added: constant penalty per step. Default 0.4, just above the largest sum of the paper's
+    /// terms (0.135 + 0.18), so that driving around never pays: without it the agent learns
+    /// to collect the speed and clearance terms until the time limit instead of arriving.
     pub step_penalty: f64,
     /// The goal counts as reached within this distance of the robot centre, m. Default 0.2.
     pub goal_tolerance: f64,
@@ -42,9 +45,9 @@ impl Default for RewardConfig {
             speed: 2.0,
             turn: 0.3,
             progress: 10.0,
-            goal_bonus: 10.0,
-            collision_penalty: 10.0,
-            step_penalty: 0.0,
+            goal_bonus: 50.0,
+            collision_penalty: 50.0,
+            step_penalty: 0.4,
             goal_tolerance: 0.2,
         }
     }
@@ -114,22 +117,26 @@ mod tests {
 
     #[test]
     fn paper_terms_by_hand() {
-        let r = RewardConfig::default();
+        let r =
+            RewardConfig { step_penalty: 0.0, goal_bonus: 10.0, collision_penalty: 10.0, ..RewardConfig::default() };
         // 0.015 * 4 + 2 * 0.09 - 0.3 * 0.25 = 0.06 + 0.18 - 0.075 = 0.165
         assert!((r.paper_terms(&facts()) - 0.165).abs() < 1e-12);
         // plus progress 10 * 0.03 = 0.3
         assert!((r.reward(&facts()) - 0.465).abs() < 1e-12);
+        // The default step penalty 0.4 comes off every step.
+        assert!((RewardConfig::default().reward(&facts()) - 0.065).abs() < 1e-12);
     }
 
     #[test]
     fn goal_and_collision_terms() {
-        let r = RewardConfig::default();
+        let r =
+            RewardConfig { step_penalty: 0.0, goal_bonus: 10.0, collision_penalty: 10.0, ..RewardConfig::default() };
         let reached = StepFacts { reached: true, ..facts() };
         assert!((r.reward(&reached) - (0.465 + 10.0)).abs() < 1e-12);
         // A collision cancels the bonus even if the goal was also touched.
         let crashed = StepFacts { collided: true, reached: true, ..facts() };
         assert!((r.reward(&crashed) - (0.465 - 10.0)).abs() < 1e-12);
-        let slow = RewardConfig { step_penalty: 0.05, ..RewardConfig::default() };
+        let slow = RewardConfig { step_penalty: 0.05, ..r };
         assert!((slow.reward(&facts()) - 0.415).abs() < 1e-12);
     }
 }

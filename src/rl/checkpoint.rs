@@ -203,6 +203,26 @@ impl Bundle {
     }
 }
 
+/// Rewrites a burnpack buffer with its tensors sorted by name.
+///
+/// Burn writes an optimizer's state in the iteration order of a hash map, which changes from
+/// process to process; sorting makes one run's checkpoint byte-identical to the next one's.
+fn canonical_pack(bytes: Bytes) -> Result<Vec<u8>, burn_pack::Error> {
+    let reader = burn_pack::Reader::from_bytes(bytes)?;
+    let scalars = reader.scalars().clone();
+    let metadata = reader.metadata().clone();
+    let mut tensors = reader.into_tensors()?;
+    tensors.sort_by(|a, b| a.name.cmp(&b.name));
+    let mut writer = burn_pack::Writer::new(tensors);
+    for (k, v) in &scalars {
+        writer = writer.with_scalar(k, *v);
+    }
+    for (k, v) in &metadata {
+        writer = writer.with_metadata(k, v);
+    }
+    Ok(writer.into_bytes()?.to_vec())
+}
+
 /// A cursor over bytes; `None` past the end.
 struct Reader<'a> {
     bytes: &'a [u8],
@@ -319,7 +339,8 @@ impl Agent {
         bundle.insert("agent.critics", module_bytes(&self.critics, "agent.critics")?);
         bundle.insert("agent.critic_targets", module_bytes(&self.critic_targets, "agent.critic_targets")?);
         let optim = |o: &burn::optim::ModuleOptimizer, name: &str| {
-            o.into_bytes().map(|b| b.to_vec()).map_err(|e| Error::Usage(format!("cannot serialise `{name}`: {e}")))
+            let bytes = o.into_bytes().map_err(|e| Error::Usage(format!("cannot serialise `{name}`: {e}")))?;
+            canonical_pack(bytes).map_err(|e| Error::Usage(format!("cannot serialise `{name}`: {e}")))
         };
         bundle.insert("agent.actor_optim", optim(&self.actor_optim, "agent.actor_optim")?);
         bundle.insert("agent.critic_optim", optim(&self.critic_optim, "agent.critic_optim")?);

@@ -6,11 +6,11 @@
 //! weights, depend on whatever else the process (or a parallel test) does with that backend.
 //! Burn stores a linear layer's weight as `[d_in, d_out]`; we fill it in that layout.
 
-use burn::module::{Module, Param};
+use burn::module::{Module, Param, ParamId};
 use burn::nn::Linear;
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor, TensorData};
-use rand::Rng;
+use rand::{Rng, RngCore};
 use rand_chacha::ChaCha8Rng;
 
 use crate::rl::config::InitKind;
@@ -64,10 +64,14 @@ pub fn seeded_linear(d_in: usize, d_out: usize, init: InitKind, rng: &mut ChaCha
     };
     let w = draw(d_in * d_out, w_bound);
     let b = draw(d_out, b_bound);
-    Linear {
-        weight: Param::from_data(TensorData::new(w, [d_in, d_out]), device),
-        bias: Some(Param::from_data(TensorData::new(b, [d_out]), device)),
-    }
+    // Parameter ids come from the seeded stream too: Burn draws them from a process-wide
+    // generator, which would make two runs with one seed write different checkpoint bytes
+    // (ids are saved with the weights and key the Adam state).
+    let mut weight = Param::from_data(TensorData::new(w, [d_in, d_out]), device);
+    weight.id = ParamId::from(rng.next_u64());
+    let mut bias = Param::from_data(TensorData::new(b, [d_out]), device);
+    bias.id = ParamId::from(rng.next_u64());
+    Linear { weight, bias: Some(bias) }
 }
 
 /// The deterministic policy mu(s): Linear(obs, 50) ReLU, Linear(50, 50) ReLU, Linear(50, 2) tanh.
