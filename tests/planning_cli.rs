@@ -1,49 +1,9 @@
 //! The real binary's `plan` subcommand: good runs print the summary and write the picture and
 //! JSON; bad input gives a clear message and a non-zero exit, never a panic, promptly.
 
-use std::path::Path;
-use std::process::{Command, Output};
-use std::time::{Duration, Instant};
+mod common;
 
-/// A bound that only a hang would exceed (termination, not speed).
-const TERMINATES_WITHIN: Duration = Duration::from_secs(60);
-
-fn run(args: &[&str]) -> Output {
-    let t = Instant::now();
-    let o = Command::new(env!("CARGO_BIN_EXE_prm-ddpg")).args(args).output().expect("binary runs");
-    assert!(t.elapsed() < TERMINATES_WITHIN, "{args:?} took {:?}", t.elapsed());
-    o
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn succeeds(args: &[&str]) -> String {
-    let o = run(args);
-    assert!(o.status.success(), "{args:?} failed: {}", stderr(&o));
-    stdout(&o)
-}
-
-fn fails_with(args: &[&str], needles: &[&str]) {
-    let o = run(args);
-    let err = stderr(&o);
-    assert!(!o.status.success(), "{args:?} should fail; stderr: {err}");
-    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
-    for n in needles {
-        assert!(err.contains(n), "{args:?}: stderr lacks {n:?}: {err}");
-    }
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> String {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p.to_string_lossy().into_owned()
-}
+use common::{fails_with, succeeds, write};
 
 #[test]
 fn plan_prints_summary_and_writes_picture_and_json() {
