@@ -57,8 +57,12 @@ fn bench_training(c: &mut Criterion) {
             cfg.train.eval_interval = 0;
             cfg.train.eval_scenarios = 1;
             cfg.train.save_replay = false;
-            let summary = train(cfg, Path::new("bench.toml"), &RunOptions { out: dir.path().join("run"), resume: false, quiet: true })
-                .expect("training");
+            let summary = train(
+                cfg,
+                Path::new("bench.toml"),
+                &RunOptions { out: dir.path().join("run"), resume: false, quiet: true },
+            )
+            .expect("training");
             black_box(summary.updates)
         })
     });

@@ -171,3 +171,21 @@ eval_scenarios = 50
     assert_eq!(reloaded, trained);
     assert!(trained >= 0.6 && trained >= random + 0.4, "trained {trained} vs random {random}");
 }
+
+#[test]
+fn shipped_policy_loads_and_drives() {
+    // The policy under checkpoints/ must stay loadable by this build and keep driving.
+    let path = Path::new("checkpoints/ddpg-fe/policy.bin");
+    let (agent, cfg) = prm_ddpg::train::load_policy(path).unwrap();
+    assert_eq!(cfg.lidar.beams, 7);
+    let world = Arc::new(prm_ddpg::maps::load_map(Path::new("fe")).unwrap().world);
+    let mut rng = prm_ddpg::rng::stream(99, "shipped-policy-test", 0);
+    let scenarios = cfg.scenario.sample_many(&world, cfg.robot.radius, 40, &mut rng).unwrap();
+    let rollouts =
+        rollout_scenarios(&make_env(&cfg, world), &scenarios, cfg.env.max_steps, false, |o, n| agent.act(o, n))
+            .unwrap();
+    let (success, collision, _) = outcome_rates(&rollouts);
+    // Measured 86% success and 1.5% collisions on 200 such scenarios (README); 40 scenarios
+    // leave room for sampling noise but not for a broken policy.
+    assert!(success >= 0.7 && collision <= 0.1, "success {success}, collision {collision}");
+}
