@@ -21,8 +21,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let world = Arc::new(load_map(Path::new(map))?.world);
     let mut rng = prm_ddpg::rng::stream(seed, "score-scenarios", 0);
     let scenarios = cfg.scenario.sample_many(&world, cfg.robot.radius, n, &mut rng)?;
-    let rollouts =
-        rollout_scenarios(&make_env(&cfg, world), &scenarios, cfg.env.max_steps, false, |o, k| agent.act(o, k))?;
+    let rollouts = rollout_scenarios(&make_env(&cfg, world).unwrap(), &scenarios, cfg.env.max_steps, false, |o, k| {
+        agent.act(o, k)
+    })?;
     let (s, c, t) = outcome_rates(&rollouts);
     let mut times: Vec<f64> =
         rollouts.iter().filter(|r| r.outcome == Outcome::Goal).map(|r| r.steps as f64 * cfg.robot.dt).collect();

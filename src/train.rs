@@ -222,7 +222,7 @@ pub fn eval_scenarios(cfg: &ExperimentConfig, worlds: &[Arc<World>]) -> Result<V
 }
 
 /// A navigation environment with the experiment's robot, lidar, episode and reward settings.
-pub fn make_env(cfg: &ExperimentConfig, world: Arc<World>) -> NavEnv {
+pub fn make_env(cfg: &ExperimentConfig, world: Arc<World>) -> Result<NavEnv> {
     NavEnv::new(
         world,
         DiffDrive::new(cfg.robot.clone()),
@@ -244,7 +244,7 @@ pub fn evaluate(
     let mut all = Vec::with_capacity(scenarios.len());
     for (m, world) in worlds.iter().enumerate() {
         let mine: Vec<Scenario> = scenarios.iter().filter(|(k, _)| *k == m).map(|(_, s)| *s).collect();
-        let template = make_env(cfg, world.clone());
+        let template = make_env(cfg, world.clone())?;
         all.extend(rollout_scenarios(&template, &mine, cfg.env.max_steps, false, |obs, n| agent.act(obs, n))?);
     }
     let (success, collision, timeout) = outcome_rates(&all);

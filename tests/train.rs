@@ -157,11 +157,14 @@ eval_scenarios = 50
     let worlds = load_train_worlds(&cfg, &cfg_path).unwrap();
     let scenarios: Vec<_> = eval_scenarios(&cfg, &worlds).unwrap().into_iter().map(|(_, s)| s).collect();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-    let rollouts =
-        rollout_scenarios(&make_env(&cfg, Arc::clone(&worlds[0])), &scenarios, cfg.env.max_steps, false, |_, n| {
-            Ok((0..2 * n).map(|_| rng.random_range(-1.0f32..=1.0)).collect())
-        })
-        .unwrap();
+    let rollouts = rollout_scenarios(
+        &make_env(&cfg, Arc::clone(&worlds[0])).unwrap(),
+        &scenarios,
+        cfg.env.max_steps,
+        false,
+        |_, n| Ok((0..2 * n).map(|_| rng.random_range(-1.0f32..=1.0)).collect()),
+    )
+    .unwrap();
     let random = outcome_rates(&rollouts).0;
     // The trained policy, reloaded from its checkpoint, gives the same number.
     let bundle = Bundle::read(&out.join("checkpoint.bin")).unwrap();
@@ -181,9 +184,10 @@ fn shipped_policy_loads_and_drives() {
     let world = Arc::new(prm_ddpg::maps::load_map(Path::new("fe")).unwrap().world);
     let mut rng = prm_ddpg::rng::stream(99, "shipped-policy-test", 0);
     let scenarios = cfg.scenario.sample_many(&world, cfg.robot.radius, 40, &mut rng).unwrap();
-    let rollouts =
-        rollout_scenarios(&make_env(&cfg, world), &scenarios, cfg.env.max_steps, false, |o, n| agent.act(o, n))
-            .unwrap();
+    let rollouts = rollout_scenarios(&make_env(&cfg, world).unwrap(), &scenarios, cfg.env.max_steps, false, |o, n| {
+        agent.act(o, n)
+    })
+    .unwrap();
     let (success, collision, _) = outcome_rates(&rollouts);
     // Measured 86% success and 1.5% collisions on 200 such scenarios (README); 40 scenarios
     // leave room for sampling noise but not for a broken policy.

@@ -15,14 +15,16 @@ use serde::{Deserialize, Serialize};
 use crate::config::{self, Validate};
 use crate::error::FieldError;
 
+mod geodesic;
 mod nav;
 mod reward;
 mod rollout;
 mod scenario;
 mod vec_env;
 
+pub use geodesic::DistanceField;
 pub use nav::{NavEnv, NavState, Outcome, StepResult, obs_dim};
-pub use reward::{RewardConfig, StepFacts};
+pub use reward::{ProgressMetric, RewardConfig, StepFacts};
 pub use rollout::{Rollout, outcome_rates, rollout_scenarios};
 pub use scenario::{MAX_SCENARIO_TRIES, Scenario, ScenarioConfig};
 pub use vec_env::{EpisodeSummary, VecEnv, VecEnvState};

@@ -4,9 +4,11 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use super::{EnvConfig, RewardConfig, StepFacts};
+use super::{DistanceField, EnvConfig, ProgressMetric, RewardConfig, StepFacts};
+use crate::error::Result;
 use crate::geometry::{Point, Real};
 use crate::lidar::Lidar;
+use crate::planning::astar::OccupancyGrid;
 use crate::rng::StreamRng;
 use crate::robot::{DiffDrive, Pose, wrap_angle};
 use crate::world::World;
@@ -82,10 +84,15 @@ pub struct NavEnv {
     env: EnvConfig,
     reward: RewardConfig,
     state: NavState,
+    /// The world rasterised for the robot, when progress is geodesic.
+    grid: Option<Arc<OccupancyGrid>>,
+    /// Geodesic distances to the current goal, when progress is geodesic.
+    field: Option<DistanceField>,
 }
 
 impl NavEnv {
-    /// An environment on `world`; call [`NavEnv::reset`] before stepping.
+    /// An environment on `world`; call [`NavEnv::reset`] before stepping. Fails only when
+    /// geodesic progress needs a grid larger than the planner's limit.
     pub fn new(
         world: Arc<World>,
         robot: DiffDrive,
@@ -93,7 +100,7 @@ impl NavEnv {
         env: EnvConfig,
         reward: RewardConfig,
         noise_rng: StreamRng,
-    ) -> Self {
+    ) -> Result<Self> {
         let scan = vec![lidar.config.max_range; lidar.beams()];
         let state = NavState {
             pose: Pose::new(0.0, 0.0, 0.0),
@@ -103,7 +110,32 @@ impl NavEnv {
             scan,
             noise_rng,
         };
-        Self { world, robot, lidar, env, reward, state }
+        let grid = Self::grid_for(&world, &robot, &reward)?;
+        Ok(Self { world, robot, lidar, env, reward, state, grid, field: None })
+    }
+
+    fn grid_for(world: &World, robot: &DiffDrive, reward: &RewardConfig) -> Result<Option<Arc<OccupancyGrid>>> {
+        Ok(match reward.progress_metric {
+            ProgressMetric::Euclidean => None,
+            ProgressMetric::Geodesic => {
+                Some(Arc::new(OccupancyGrid::new(world, robot.radius(), reward.geodesic_resolution)?))
+            }
+        })
+    }
+
+    fn update_field(&mut self) {
+        self.field = self.grid.as_ref().map(|g| DistanceField::new(g, &self.state.goal));
+    }
+
+    /// Distances to the goal from `from` and from `to` as the progress term measures them:
+    /// geodesic where configured and both points are connected to the goal, else Euclidean.
+    fn progress_between(&self, from: &Point, to: &Point) -> (Real, Real) {
+        if let Some(f) = &self.field
+            && let (Some(a), Some(b)) = (f.distance(from), f.distance(to))
+        {
+            return (a, b);
+        }
+        ((self.state.goal - from).norm(), (self.state.goal - to).norm())
     }
 
     /// Starts an episode at `start` with `goal`: the previous command is zero.
@@ -112,18 +144,23 @@ impl NavEnv {
         self.state.goal = goal;
         self.state.prev_cmd = (0.0, 0.0);
         self.state.steps = 0;
+        self.update_field();
         self.rescan();
     }
 
     /// Switches to a new goal without touching pose, command or step count (waypoints).
     pub fn set_goal(&mut self, goal: Point) {
         self.state.goal = goal;
+        self.update_field();
     }
 
     /// Replaces the world (for example with unseen obstacles), keeping the state.
-    pub fn set_world(&mut self, world: Arc<World>) {
+    pub fn set_world(&mut self, world: Arc<World>) -> Result<()> {
+        self.grid = Self::grid_for(&world, &self.robot, &self.reward)?;
         self.world = world;
+        self.update_field();
         self.rescan();
+        Ok(())
     }
 
     fn rescan(&mut self) {
@@ -174,6 +211,7 @@ impl NavEnv {
     /// Restores a state saved with [`NavEnv::state`].
     pub fn restore(&mut self, state: NavState) {
         self.state = state;
+        self.update_field();
     }
 
     /// Distance from the robot to the goal, m.
@@ -213,7 +251,6 @@ impl NavEnv {
     /// the true arc (the enlargement is below 0.4 mm at the paper's limits).
     pub fn step(&mut self, action: [f32; 2]) -> StepResult {
         let (v, w) = self.action_to_command(action);
-        let before = self.goal_distance();
         let from = self.state.pose;
         let to = self.robot.step(from, v, w);
         let dt = self.robot.config.dt;
@@ -223,8 +260,8 @@ impl NavEnv {
         self.state.prev_cmd = (v, w);
         self.state.steps += 1;
         self.rescan();
-        let after = self.goal_distance();
-        let reached = !collided && after <= self.reward.goal_tolerance;
+        let (before, after) = self.progress_between(&from.position(), &to.position());
+        let reached = !collided && self.goal_distance() <= self.reward.goal_tolerance;
         let d_min = self.state.scan.iter().copied().fold(Real::INFINITY, Real::min);
         let facts = StepFacts { d_min, v, w, goal_before: before, goal_after: after, reached, collided };
         let reward = self.reward.reward(&facts);
@@ -249,14 +286,34 @@ mod tests {
     use crate::world::Obstacle;
 
     fn env(world: World) -> NavEnv {
+        env_with(world, RewardConfig::default())
+    }
+
+    fn env_with(world: World, reward: RewardConfig) -> NavEnv {
         NavEnv::new(
             Arc::new(world),
             DiffDrive::new(RobotConfig::default()),
             Lidar::new(LidarConfig::default()),
             EnvConfig { max_steps: 50, ..EnvConfig::default() },
-            RewardConfig::default(),
+            reward,
             crate::rng::stream(0, "test", 0),
         )
+        .unwrap()
+    }
+
+    #[test]
+    fn geodesic_progress_rewards_the_way_around_a_wall() {
+        let wall = Obstacle::Rect { min: [4.0, 0.0], max: [5.0, 8.0] };
+        let world = World::new("w", 10.0, 10.0, vec![wall]).unwrap();
+        let geo = RewardConfig { progress_metric: ProgressMetric::Geodesic, ..RewardConfig::default() };
+        let (mut g, mut e) = (env_with(world.clone(), geo), env(world));
+        // Facing up along the wall, away from a goal straight behind it.
+        for env in [&mut g, &mut e] {
+            env.reset(Pose::new(3.0, 2.0, std::f64::consts::FRAC_PI_2), Point::new(7.0, 2.0));
+        }
+        let (rg, re) = (g.step([1.0, 0.0]).reward, e.step([1.0, 0.0]).reward);
+        // Euclidean progress is slightly negative (moving sideways); geodesic is positive.
+        assert!(rg > re + 0.2, "geodesic {rg} vs euclidean {re}");
     }
 
     #[test]

@@ -36,6 +36,23 @@ pub struct RewardConfig {
     pub step_penalty: f64,
     /// The goal counts as reached within this distance of the robot centre, m. Default 0.2.
     pub goal_tolerance: f64,
+    /// Added: how `progress` measures the distance to the goal: `"euclidean"` (straight
+    /// line) or `"geodesic"` (shortest collision-free path on a grid, which rewards the way
+    /// around a wall instead of punishing it). Default euclidean.
+    pub progress_metric: ProgressMetric,
+    /// Cell size of the geodesic grid, m. Default 0.1.
+    pub geodesic_resolution: f64,
+}
+
+/// How the progress term measures distance to the goal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ProgressMetric {
+    /// Straight-line distance.
+    #[default]
+    Euclidean,
+    /// Shortest collision-free path length on an occupancy grid.
+    Geodesic,
 }
 
 impl Default for RewardConfig {
@@ -49,6 +66,8 @@ impl Default for RewardConfig {
             collision_penalty: 50.0,
             step_penalty: 0.4,
             goal_tolerance: 0.2,
+            progress_metric: ProgressMetric::Euclidean,
+            geodesic_resolution: 0.1,
         }
     }
 }
@@ -66,7 +85,8 @@ impl Validate for RewardConfig {
         ] {
             config::in_range(key, v, -1e6, 1e6)?;
         }
-        config::in_range("reward.goal_tolerance", self.goal_tolerance, 1e-3, 100.0)
+        config::in_range("reward.goal_tolerance", self.goal_tolerance, 1e-3, 100.0)?;
+        config::in_range("reward.geodesic_resolution", self.geodesic_resolution, 0.01, 10.0)
     }
 }
 

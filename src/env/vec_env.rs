@@ -91,7 +91,7 @@ impl VecEnv {
                 env.clone(),
                 reward.clone(),
                 noise,
-            ));
+            )?);
             slots.push(Slot { map, episodes: 0, reward: 0.0, scenario_rng: rng::stream(seed, "scenario", i as u64) });
         }
         let mut v = Self {
@@ -116,7 +116,7 @@ impl VecEnv {
         let env = &mut self.envs[i];
         let s = self.scenario.sample(world, env.robot().radius(), &mut slot.scenario_rng)?;
         if !Arc::ptr_eq(env.world(), world) {
-            env.set_world(world.clone());
+            env.set_world(world.clone())?;
         }
         env.reset(s.start, s.goal);
         slot.reward = 0.0;
@@ -212,7 +212,9 @@ impl VecEnv {
         }
         for (i, (env, s)) in state.envs.into_iter().zip(state.slots).enumerate() {
             let world = self.worlds[s.map].clone();
-            self.envs[i].set_world(world);
+            if !Arc::ptr_eq(self.envs[i].world(), &world) {
+                self.envs[i].set_world(world)?;
+            }
             self.envs[i].restore(env);
             self.slots[i] = s;
             let d = self.obs_dim;
