@@ -20,11 +20,13 @@
 
 use std::path::{Path, PathBuf};
 
+use std::collections::HashMap;
+
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, FieldError, Result};
 use crate::geometry::{Point, Real};
-use crate::world::{Obstacle, World};
+use crate::world::{MAX_OBSTACLES, Obstacle, World};
 
 /// The paper's FE map, compiled in so `fe` works from any directory.
 const FE_TOML: &str = include_str!("../configs/maps/fe.toml");
@@ -197,7 +199,12 @@ pub fn load_ros_map(yaml_path: &Path) -> Result<Map> {
         _ => PathBuf::from(&y.image),
     };
     let grid = read_occupancy(&image_path, yaml_path, &y)?;
-    let rects = merge_cells(&grid, y.resolution);
+    let rects = merge_cells(&grid, y.resolution).ok_or_else(|| {
+        Error::parse(
+            &image_path,
+            format!("the occupancy image needs more than {MAX_OBSTACLES} rectangles (a very noisy map): clean or downsample it"),
+        )
+    })?;
     let width = grid.cols as Real * y.resolution;
     let height = grid.rows as Real * y.resolution;
     let world = World::new(stem(yaml_path), width, height, rects).map_err(|e| e.in_file(yaml_path))?;
@@ -265,19 +272,20 @@ fn read_occupancy(image_path: &Path, yaml_path: &Path, y: &RosMapYaml) -> Result
 }
 
 /// Merges blocked cells into few axis-aligned rectangles: runs along each row, then runs with
-/// the same columns in consecutive rows are stacked into one rectangle.
-fn merge_cells(grid: &Grid, res: Real) -> Vec<Obstacle> {
-    // Open rectangles keyed by their column run: (c0, c1) -> first row.
-    let mut open: Vec<(usize, usize, usize)> = Vec::new();
+/// the same columns in consecutive rows are stacked into one rectangle. Linear in the number
+/// of runs (open rectangles are looked up by their column span). Stops with `None` as soon as
+/// more than [`MAX_OBSTACLES`] rectangles would be needed, so a noisy image cannot exhaust
+/// memory.
+fn merge_cells(grid: &Grid, res: Real) -> Option<Vec<Obstacle>> {
+    // Open rectangles keyed by their column run (c0, c1), valued by their first row.
+    let mut open: HashMap<(usize, usize), usize> = HashMap::new();
     let mut out = Vec::new();
-    let close = |(c0, c1, r0): (usize, usize, usize), r_end: usize, out: &mut Vec<Obstacle>| {
-        out.push(Obstacle::Rect {
-            min: [c0 as Real * res, r0 as Real * res],
-            max: [c1 as Real * res, r_end as Real * res],
-        });
+    let rect = |c0: usize, c1: usize, r0: usize, r_end: usize| Obstacle::Rect {
+        min: [c0 as Real * res, r0 as Real * res],
+        max: [c1 as Real * res, r_end as Real * res],
     };
     for r in 0..=grid.rows {
-        let mut runs = Vec::new();
+        let mut next_open = HashMap::new();
         if r < grid.rows {
             let row = &grid.blocked[r * grid.cols..(r + 1) * grid.cols];
             let mut c = 0;
@@ -287,25 +295,25 @@ fn merge_cells(grid: &Grid, res: Real) -> Vec<Obstacle> {
                     while c < grid.cols && row[c] {
                         c += 1;
                     }
-                    runs.push((start, c));
+                    let r0 = open.remove(&(start, c)).unwrap_or(r);
+                    next_open.insert((start, c), r0);
                 } else {
                     c += 1;
                 }
             }
         }
-        let mut next_open = Vec::with_capacity(runs.len());
-        for (c0, c1) in runs {
-            match open.iter().position(|&(a, b, _)| a == c0 && b == c1) {
-                Some(i) => next_open.push(open.swap_remove(i)),
-                None => next_open.push((c0, c1, r)),
-            }
+        // What did not continue into this row closes here, in a fixed order.
+        let mut closed: Vec<((usize, usize), usize)> = open.drain().collect();
+        closed.sort_unstable();
+        for ((c0, c1), r0) in closed {
+            out.push(rect(c0, c1, r0, r));
         }
-        for rect in open.drain(..) {
-            close(rect, r, &mut out);
+        if out.len() + next_open.len() > MAX_OBSTACLES {
+            return None;
         }
         open = next_open;
     }
-    out
+    Some(out)
 }
 
 #[cfg(test)]
@@ -317,7 +325,7 @@ mod tests {
         // Row 0 (bottom): ##.. ; row 1: ##.# ; a 2x2 block and a single cell.
         let blocked = vec![true, true, false, false, true, true, false, true];
         let grid = Grid { rows: 2, cols: 4, blocked };
-        let rects = merge_cells(&grid, 0.5);
+        let rects = merge_cells(&grid, 0.5).unwrap();
         assert_eq!(rects.len(), 2, "{rects:?}");
         assert!(rects.contains(&Obstacle::Rect { min: [0.0, 0.0], max: [1.0, 1.0] }));
         assert!(rects.contains(&Obstacle::Rect { min: [1.5, 0.5], max: [2.0, 1.0] }));

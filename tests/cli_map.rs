@@ -120,6 +120,11 @@ fn ros_map_loads_where_the_pixels_say() {
     std::fs::write(d.join("huge.pgm"), pgm(100_000, 100_000, &[])).unwrap();
     let p = write(d, "huge.yaml", &yaml.replace("m.pgm", "huge.pgm"));
     fails_with(&["map", "info", &p], &["huge.pgm", "cells"]);
+    // A checkerboard needs 2 million rectangles: refused promptly, not merged into gigabytes.
+    let checker: Vec<u8> = (0..2000 * 2000).map(|k| if (k % 2000 + k / 2000) % 2 == 0 { 0 } else { 254 }).collect();
+    std::fs::write(d.join("checker.pgm"), pgm(2000, 2000, &checker)).unwrap();
+    let p = write(d, "checker.yaml", &yaml.replace("m.pgm", "checker.pgm").replace("start: [2.0, 1.0]\n", ""));
+    fails_with(&["map", "info", &p], &["checker.pgm", "rectangles"]);
     // Malformed YAML.
     let p = write(d, "bad.yaml", "image: [m.pgm\n");
     fails_with(&["map", "info", &p], &["bad.yaml"]);
