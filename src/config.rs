@@ -147,6 +147,13 @@ impl Validate for ExperimentConfig {
         self.scenario.validate()?;
         self.agent.validate()?;
         self.train.validate()?;
+        if self.train.learning_starts < self.agent.batch_size as u64 {
+            return Err(FieldError::new(
+                "train.learning_starts",
+                self.train.learning_starts,
+                format!("must be at least agent.batch_size = {}", self.agent.batch_size),
+            ));
+        }
         Ok(())
     }
 }

@@ -302,14 +302,6 @@ struct Trainer {
 /// Trains as configured, writing into `opts.out`; see the module docs.
 pub fn train(cfg: ExperimentConfig, config_path: &Path, opts: &RunOptions) -> Result<TrainSummary> {
     cfg.validate().map_err(|e| e.in_file(config_path))?;
-    if cfg.train.learning_starts < cfg.agent.batch_size as u64 {
-        return Err(FieldError::new(
-            "train.learning_starts",
-            cfg.train.learning_starts,
-            format!("must be at least agent.batch_size = {}", cfg.agent.batch_size),
-        )
-        .in_file(config_path));
-    }
     let worlds = load_train_worlds(&cfg, config_path)?;
     let mut trainer =
         if opts.resume { Trainer::resume(cfg, worlds, &opts.out)? } else { Trainer::fresh(cfg, worlds, &opts.out)? };
@@ -373,10 +365,7 @@ impl Trainer {
     fn resume(cfg: ExperimentConfig, worlds: Vec<Arc<World>>, out: &Path) -> Result<Self> {
         let path = out.join(CHECKPOINT_FILE);
         let bundle = Bundle::read(&path)?;
-        let saved_text = std::str::from_utf8(bundle.require("train.config", &path)?)
-            .map_err(|_| Error::checkpoint(&path, "part train.config is not UTF-8 text"))?;
-        let saved: ExperimentConfig = toml::from_str(saved_text)
-            .map_err(|e| Error::checkpoint(&path, format!("part train.config does not parse: {e}")))?;
+        let saved = config_from_bundle(&bundle, &path)?;
         let (a, b) = (toml::Value::try_from(&saved), toml::Value::try_from(&cfg));
         if let (Ok(a), Ok(b)) = (a, b)
             && let Some(key) = first_difference(&a, &b, "")
@@ -613,14 +602,20 @@ pub fn write_policy(agent: &Agent, cfg: &ExperimentConfig, eval: &EvalPoint, pat
     bundle.write(path)
 }
 
-/// Loads the agent and its config from a policy or checkpoint file.
-pub fn load_policy(path: &Path) -> Result<(Agent, ExperimentConfig)> {
-    let bundle = Bundle::read(path)?;
+/// The config a checkpoint or policy file (read from `path`) was trained with, validated.
+fn config_from_bundle(bundle: &Bundle, path: &Path) -> Result<ExperimentConfig> {
     let text = std::str::from_utf8(bundle.require("train.config", path)?)
         .map_err(|_| Error::checkpoint(path, "part train.config is not UTF-8 text"))?;
     let cfg: ExperimentConfig =
         toml::from_str(text).map_err(|e| Error::checkpoint(path, format!("part train.config does not parse: {e}")))?;
     cfg.validate().map_err(|e| Error::checkpoint(path, format!("part train.config: {e}")))?;
+    Ok(cfg)
+}
+
+/// Loads the agent and its config from a policy or checkpoint file.
+pub fn load_policy(path: &Path) -> Result<(Agent, ExperimentConfig)> {
+    let bundle = Bundle::read(path)?;
+    let cfg = config_from_bundle(&bundle, path)?;
     let agent = Agent::load_parts(crate::env::obs_dim(cfg.lidar.beams), &cfg.agent, &bundle, path)?;
     Ok((agent, cfg))
 }
