@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::env::{EnvConfig, RewardConfig, ScenarioConfig};
 use crate::error::{Error, FieldError, Result};
 use crate::lidar::LidarConfig;
+use crate::planning::PlannerConfig;
 use crate::rl::config::AgentConfig;
 use crate::robot::RobotConfig;
 use crate::train::TrainConfig;
@@ -135,6 +136,8 @@ pub struct ExperimentConfig {
     pub agent: AgentConfig,
     /// The training loop.
     pub train: TrainConfig,
+    /// The classical planners, path metrics and pure pursuit (`plan`, evaluation).
+    pub planner: PlannerConfig,
 }
 
 impl Validate for ExperimentConfig {
@@ -147,6 +150,7 @@ impl Validate for ExperimentConfig {
         self.scenario.validate()?;
         self.agent.validate()?;
         self.train.validate()?;
+        self.planner.validate()?;
         if self.train.learning_starts < self.agent.batch_size as u64 {
             return Err(FieldError::new(
                 "train.learning_starts",

@@ -51,3 +51,13 @@ fn unknown_keys_and_syntax_errors_are_refused() {
     let e = load_text("[robot]\nradius = \"big\"\n");
     assert!(e.contains("radius"), "{e}");
 }
+
+#[test]
+fn planner_section_is_validated() {
+    let e = load_text("[planner.prm]\nnodes = 5000\n");
+    assert!(e.contains("exp.toml") && e.contains("planner.prm.nodes"), "{e}");
+    let e = load_text("[planner.pursuit]\nlookahed = 1.0\n");
+    assert!(e.contains("lookahed"), "{e}");
+    let e = load_text("[agent]\nbatch_size = 4096\n");
+    assert!(e.contains("train.learning_starts"), "{e}");
+}

@@ -23,6 +23,10 @@ const MAX_RUNS: usize = 10_000;
 /// Arguments of `plan`.
 #[derive(Debug, Args)]
 pub struct PlanArgs {
+    /// Experiment file whose `[planner]` section sets the planners, corner counting and pure
+    /// pursuit (default: the built-in defaults).
+    #[arg(long)]
+    pub config: Option<std::path::PathBuf>,
     /// Map file (.toml or ROS .yaml) or built-in name (fe, se).
     #[arg(long)]
     pub map: String,
@@ -177,8 +181,11 @@ pub fn run(args: PlanArgs) -> Result<()> {
     let world = &map.world;
     let start = query_point("--start", args.start.as_deref(), map.start, world, args.radius)?;
     let goal = query_point("--goal", args.goal.as_deref(), map.goal, world, args.radius)?;
-    let mut config = PlannerConfig::default();
-    config.smoothing.enabled = args.smooth;
+    let mut config = match &args.config {
+        Some(path) => crate::config::ExperimentConfig::load(path)?.planner,
+        None => PlannerConfig::default(),
+    };
+    config.smoothing.enabled |= args.smooth;
     config.validate().map_err(|e| Error::Usage(e.to_string()))?;
     let robot = DiffDrive::new(RobotConfig { radius: args.radius, ..RobotConfig::default() });
 
