@@ -20,6 +20,10 @@ use crate::rl::config::AgentConfig;
 use crate::robot::RobotConfig;
 use crate::train::TrainConfig;
 
+/// Largest replay buffer a config may ask for, bytes: it is allocated up front, and an
+/// allocation beyond the machine's memory would abort instead of failing with a message.
+pub const MAX_REPLAY_BYTES: u64 = 8 << 30;
+
 /// A configuration section that can check its own ranges and cross-field rules.
 pub trait Validate {
     /// Returns the first problem found, with its full dotted key.
@@ -151,6 +155,20 @@ impl Validate for ExperimentConfig {
         self.agent.validate()?;
         self.train.validate()?;
         self.planner.validate()?;
+        let obs_dim = crate::env::obs_dim(self.lidar.beams) as u64;
+        let replay_bytes = self.agent.buffer_capacity as u64 * (2 * obs_dim + 5) * 4;
+        if replay_bytes > MAX_REPLAY_BYTES {
+            return Err(FieldError::new(
+                "agent.buffer_capacity",
+                self.agent.buffer_capacity,
+                format!(
+                    "with {} lidar beams the replay buffer would take {:.1} GiB, more than the {} GiB allowed: lower agent.buffer_capacity or lidar.beams",
+                    self.lidar.beams,
+                    replay_bytes as f64 / (1u64 << 30) as f64,
+                    MAX_REPLAY_BYTES >> 30
+                ),
+            ));
+        }
         if self.train.learning_starts < self.agent.batch_size as u64 {
             return Err(FieldError::new(
                 "train.learning_starts",

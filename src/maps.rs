@@ -16,7 +16,7 @@
 //! ROS: a YAML file with `image`, `resolution`, `origin`, `negate`, `occupied_thresh`,
 //! `free_thresh` (trinary mode) beside a PGM or PNG. Occupied and unknown cells become
 //! obstacles; runs of cells are merged into rectangles. The map is placed with the lower-left
-//! corner of the image at (0, 0); the ROS origin is kept for converting back.
+//! corner of the image at (0, 0); the ROS origin is checked (its yaw must be 0) but not kept.
 
 use std::path::{Path, PathBuf};
 

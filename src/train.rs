@@ -48,6 +48,8 @@ pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
 /// Name of the best policy so far (by periodic evaluation) in a run directory: the agent's
 /// parts and the config, no replay buffer or trainer state.
 pub const BEST_FILE: &str = "best.bin";
+/// Name of the end-of-run evaluation in a run directory.
+pub const FINAL_EVAL_FILE: &str = "final_eval.json";
 /// Name of the resolved config in a run directory.
 pub const CONFIG_FILE: &str = "config.toml";
 /// Action dimension: (v, w).
@@ -173,7 +175,7 @@ pub struct TrainSummary {
     pub updates: u64,
     /// Why it stopped.
     pub reason: StopReason,
-    /// The last evaluation.
+    /// The evaluation at the end of the run.
     pub last_eval: Option<EvalPoint>,
     /// Wall-clock seconds of this invocation.
     pub seconds: f64,
@@ -194,6 +196,10 @@ struct TrainState {
     window: VecDeque<(f64, bool)>,
     last_eval: Option<EvalPoint>,
     best_eval: Option<EvalPoint>,
+    /// Loss sums of the logging interval in progress.
+    interval: Interval,
+    /// A fingerprint of each training map, so a resume on edited maps is refused.
+    maps: Vec<u32>,
 }
 
 /// Options of one invocation that are not part of the experiment.
@@ -337,6 +343,8 @@ impl Trainer {
             window: VecDeque::new(),
             last_eval: None,
             best_eval: None,
+            interval: Interval::default(),
+            maps: map_fingerprints(&worlds),
         };
         crate::rl::checkpoint::write_atomic(&out.join(CONFIG_FILE), to_toml(&cfg)?.as_bytes())?;
         for (file, header) in [
@@ -381,6 +389,12 @@ impl Trainer {
         let agent = Agent::load_parts(obs_dim, &cfg.agent, &bundle, &path)?;
         let state: TrainState = serde_json::from_slice(bundle.require("train.state", &path)?)
             .map_err(|e| Error::checkpoint(&path, format!("part train.state does not parse: {e}")))?;
+        if state.maps != map_fingerprints(&worlds) {
+            return Err(Error::checkpoint(
+                &path,
+                "the training maps differ from the ones this run was trained on (a map file was edited or a path now points elsewhere); an exact resume needs the same maps",
+            ));
+        }
         if state.version != TRAIN_STATE_VERSION {
             return Err(Error::checkpoint(
                 &path,
@@ -434,7 +448,7 @@ impl Trainer {
         let mut results: Vec<StepResult> = Vec::with_capacity(n);
         let mut finished: Vec<EpisodeSummary> = Vec::with_capacity(n);
         let mut batch = Batch::default();
-        let mut interval = Interval::default();
+        let mut interval = std::mem::take(&mut self.state.interval);
         let mut last_log = (Instant::now(), self.state.steps);
         let reason = loop {
             // Stop?
@@ -519,25 +533,39 @@ impl Trainer {
             // Checkpoint.
             if crossed(steps, n as u64, tc.checkpoint_interval) {
                 logs.flush()?;
+                self.state.interval = interval.clone();
                 self.checkpoint()?;
             }
             bar.set_position(steps.min(tc.max_steps));
             bar.set_message(self.bar_message());
         };
-        if self.state.last_eval.is_none_or(|e| e.step != self.state.steps) {
-            let e = evaluate(&self.agent, &self.cfg, &self.worlds, &self.eval_set, self.state.steps)?;
-            logs.eval(&e)?;
-            self.record_eval(e)?;
-        }
         logs.flush()?;
+        self.state.interval = interval;
         self.checkpoint()?;
+        // The final evaluation, where the loop did not just run one, stays out of the
+        // resumable state and of eval.csv, so that stopping here and resuming later gives the
+        // same run as never stopping. It goes to final_eval.json, and to best.bin when the run
+        // has none yet.
+        let final_eval = match self.state.last_eval {
+            Some(e) if e.step == self.state.steps => e,
+            _ => {
+                let e = evaluate(&self.agent, &self.cfg, &self.worlds, &self.eval_set, self.state.steps)?;
+                if !self.out.join(BEST_FILE).exists() {
+                    write_policy(&self.agent, &self.cfg, &e, &self.out.join(BEST_FILE))?;
+                }
+                e
+            }
+        };
+        let json = serde_json::to_vec_pretty(&final_eval)
+            .map_err(|e| Error::Usage(format!("cannot serialise the evaluation: {e}")))?;
+        crate::rl::checkpoint::write_atomic(&self.out.join(FINAL_EVAL_FILE), &json)?;
         bar.finish_and_clear();
         Ok(TrainSummary {
             steps: self.state.steps,
             episodes: self.state.episodes,
             updates: self.agent.updates(),
             reason,
-            last_eval: self.state.last_eval,
+            last_eval: Some(final_eval),
             seconds: started.elapsed().as_secs_f64(),
         })
     }
@@ -620,6 +648,17 @@ pub fn load_policy(path: &Path) -> Result<(Agent, ExperimentConfig)> {
     Ok((agent, cfg))
 }
 
+/// CRC-32 of each world's size and obstacles, as a cheap identity check for resume.
+fn map_fingerprints(worlds: &[Arc<World>]) -> Vec<u32> {
+    worlds
+        .iter()
+        .map(|w| {
+            let text = format!("{} {} {:?}", w.width(), w.height(), w.obstacles());
+            crate::rl::checkpoint::crc32(text.as_bytes())
+        })
+        .collect()
+}
+
 /// Whether the step counter crossed a multiple of `every` in the last increment of `n`.
 fn crossed(steps: u64, n: u64, every: u64) -> bool {
     steps / every != (steps - n) / every
@@ -638,7 +677,7 @@ fn progress_bar(quiet: bool, len: u64, pos: u64) -> indicatif::ProgressBar {
 }
 
 /// Running means over one logging interval.
-#[derive(Default)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 struct Interval {
     n: u64,
     critic: f64,

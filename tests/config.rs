@@ -61,3 +61,9 @@ fn planner_section_is_validated() {
     let e = load_text("[agent]\nbatch_size = 4096\n");
     assert!(e.contains("train.learning_starts"), "{e}");
 }
+
+#[test]
+fn replay_memory_is_bounded() {
+    let e = load_text("[lidar]\nbeams = 1024\n[agent]\nbuffer_capacity = 2000000\n");
+    assert!(e.contains("agent.buffer_capacity") && e.contains("GiB"), "{e}");
+}
