@@ -111,26 +111,14 @@ pub fn parse_toml_map(text: &str, path: &Path) -> Result<Map> {
     Ok(Map { world, start, goal, source: path.to_path_buf() })
 }
 
-/// A default start or goal must lie in the map and outside every obstacle.
+/// A default start or goal must lie in the map and outside every obstacle (the robot's
+/// radius is not known here; commands check it).
 fn check_query_point(world: &World, key: &str, p: Option<Point>) -> Result<(), FieldError> {
     let Some(p) = p else { return Ok(()) };
-    let shown = format!("[{}, {}]", p.x, p.y);
-    if !world.contains(&p) {
-        // Also catches NaN coordinates: every comparison with NaN is false.
-        return Err(FieldError::new(
-            key,
-            shown,
-            format!("lies outside the map [0, {}] x [0, {}]: move it inside", world.width(), world.height()),
-        ));
+    match world.placement_problem(&p, 0.0) {
+        Some(problem) => Err(FieldError::new(key, format!("[{}, {}]", p.x, p.y), problem)),
+        None => Ok(()),
     }
-    if let Some(i) = world.obstacle_at(&p) {
-        return Err(FieldError::new(
-            key,
-            shown,
-            format!("lies inside obstacles[{i}] ({}): move it into free space", world.obstacles()[i].kind()),
-        ));
-    }
-    Ok(())
 }
 
 fn stem(path: &Path) -> String {

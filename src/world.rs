@@ -301,6 +301,26 @@ impl World {
         self.clearance(p) >= radius - CONTACT_TOLERANCE
     }
 
+    /// Why a disc of `radius` cannot start or end at `p`, or `None` if it can: outside the
+    /// map (or not a finite point), inside an obstacle, or closer to one than `radius`. The
+    /// message says what to change; callers put the point and its name in front.
+    pub fn placement_problem(&self, p: &Point, radius: Real) -> Option<String> {
+        if !self.contains(p) {
+            // Also catches NaN coordinates: every comparison with NaN is false.
+            return Some(format!("lies outside the map [0, {}] x [0, {}]: move it inside", self.width, self.height));
+        }
+        if let Some(i) = self.obstacle_at(p) {
+            return Some(format!("lies inside obstacles[{i}] ({}): move it into free space", self.obstacles[i].kind()));
+        }
+        if !self.is_free(p, radius) {
+            return Some(format!(
+                "has clearance {:.3} m, less than the robot radius {radius} m: move it away from obstacles and walls",
+                self.clearance(p)
+            ));
+        }
+        None
+    }
+
     /// Index of an obstacle that contains `p`, if any (for messages).
     pub fn obstacle_at(&self, p: &Point) -> Option<usize> {
         let c = self.compound.as_ref()?;

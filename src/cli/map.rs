@@ -61,17 +61,16 @@ fn info(map_arg: &str, radius: f64) -> Result<()> {
         match p {
             None => println!("{name}: not given"),
             Some(p) => {
-                let c = w.clearance(&p);
-                let free = w.is_free(&p, radius);
+                let problem = w.placement_problem(&p, radius);
                 println!(
                     "{name} ({}, {}): clearance {:.3} m, {} for a robot of radius {radius} m",
                     p.x,
                     p.y,
-                    c,
-                    if free { "free" } else { "NOT free" }
+                    w.clearance(&p),
+                    if problem.is_none() { "free" } else { "NOT free" }
                 );
-                if !free {
-                    problems.push(format!("{name} ({}, {}) has clearance {c:.3} m, less than the robot radius {radius} m: move it away from obstacles and walls", p.x, p.y));
+                if let Some(problem) = problem {
+                    problems.push(format!("{name} ({}, {}) {problem}", p.x, p.y));
                 }
             }
         }

@@ -11,9 +11,7 @@ use crate::config::Validate;
 use crate::error::{Error, Result};
 use crate::geometry::{Point, Real};
 use crate::maps::load_map;
-use crate::planning::{
-    Drive, PathMetrics, PlanStatus, Planned, PlannerConfig, PlannerKind, plan_once, point_problem, pursue,
-};
+use crate::planning::{Drive, PathMetrics, PlanStatus, Planned, PlannerConfig, PlannerKind, plan_once, pursue};
 use crate::plot::{Layer, Rgb, Scene, render};
 use crate::robot::{DiffDrive, Pose, RobotConfig};
 
@@ -102,8 +100,8 @@ fn query_point(
             return Err(Error::Usage(format!("the map gives no {}: pass {option} x,y", &option[2..])));
         }
     };
-    match point_problem(world, radius, &p) {
-        Some(problem) => Err(Error::Usage(format!("{option}: {problem}"))),
+    match world.placement_problem(&p, radius) {
+        Some(problem) => Err(Error::Usage(format!("{option}: ({}, {}) {problem}", p.x, p.y))),
         None => Ok(p),
     }
 }

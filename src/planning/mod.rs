@@ -31,7 +31,7 @@ use crate::world::World;
 pub use astar::{AstarConfig, GridAstar, OccupancyGrid};
 pub use config::{PlannerConfig, SmoothingConfig};
 pub use path::{CornerConfig, Path, PathMetrics, count_corners, simplify_rdp};
-pub use plan::{Plan, PlanStatus, check_query, point_problem};
+pub use plan::{Plan, PlanStatus, check_query};
 pub use prm::{Prm, PrmConfig};
 pub use pursuit::{Drive, DriveOutcome, PursuitConfig, pursue};
 pub use reference::{ReferenceConfig, reference_path};

@@ -80,41 +80,11 @@ impl Plan {
     }
 }
 
-/// Why `p` cannot be a start or goal for a disc of `radius`, or `None` if it can.
-///
-/// The message names the point and what to change, for command-line errors.
-pub fn point_problem(world: &World, radius: Real, p: &Point) -> Option<String> {
-    if !(p.x.is_finite() && p.y.is_finite()) {
-        return Some(format!("({}, {}) is not a finite point", p.x, p.y));
-    }
-    if !world.contains(p) {
-        return Some(format!(
-            "({}, {}) lies outside the map [0, {}] x [0, {}]",
-            p.x,
-            p.y,
-            world.width(),
-            world.height()
-        ));
-    }
-    if let Some(i) = world.obstacle_at(p) {
-        return Some(format!("({}, {}) lies inside obstacles[{i}] ({})", p.x, p.y, world.obstacles()[i].kind()));
-    }
-    if !world.is_free(p, radius) {
-        return Some(format!(
-            "({}, {}) has clearance {:.3} m, less than the robot radius {radius} m: move it away from obstacles and walls",
-            p.x,
-            p.y,
-            world.clearance(p)
-        ));
-    }
-    None
-}
-
 /// The failure status of a query whose start or goal is unusable, or `None` if both are fine.
 pub fn check_query(world: &World, radius: Real, start: &Point, goal: &Point) -> Option<PlanStatus> {
-    if point_problem(world, radius, start).is_some() {
+    if world.placement_problem(start, radius).is_some() {
         Some(PlanStatus::StartInvalid)
-    } else if point_problem(world, radius, goal).is_some() {
+    } else if world.placement_problem(goal, radius).is_some() {
         Some(PlanStatus::GoalInvalid)
     } else {
         None
