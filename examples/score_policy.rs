@@ -1,8 +1,13 @@
 //! Scores a trained policy on seeded random scenarios of a map, the way issue 4 measures it:
-//! deterministic actions, start and goal drawn with the policy's own `[scenario]` settings.
+//! deterministic actions, start and goal drawn with the policy's own `[scenario]` settings
+//! (without the training curriculum `out_of_sight`).
 //!
-//! `cargo run --release --example score_policy -- POLICY.bin [MAP] [N] [SEED]`
-//! (defaults: fe, 200, 2024).
+//! `cargo run --release --example score_policy -- POLICY.bin [MAP] [N] [SEED] [STEPS]`
+//! (defaults: fe, 200, 2024, the policy's `env.max_steps`).
+//!
+//! Besides the rates it splits success by whether the goal is in line of sight of the start
+//! (the segment is free for the robot's radius), because that is where a memoryless policy
+//! fails, and lists each failure so it can be looked at with `eval`.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -13,27 +18,54 @@ use prm_ddpg::train::{load_policy, make_env};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let policy = args.first().ok_or("usage: score_policy POLICY.bin [MAP] [N] [SEED]")?;
+    let policy = args.first().ok_or("usage: score_policy POLICY.bin [MAP] [N] [SEED] [STEPS]")?;
     let map = args.get(1).map(String::as_str).unwrap_or("fe");
     let n: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(200);
     let seed: u64 = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(2024);
     let (agent, cfg) = load_policy(Path::new(policy))?;
+    let steps: usize = args.get(4).map(|s| s.parse()).transpose()?.unwrap_or(cfg.env.max_steps);
     let world = Arc::new(load_map(Path::new(map))?.world);
     let mut rng = prm_ddpg::rng::stream(seed, "score-scenarios", 0);
-    let scenarios = cfg.scenario.sample_many(&world, cfg.robot.radius, n, &mut rng)?;
-    let rollouts = rollout_scenarios(&make_env(&cfg, world).unwrap(), &scenarios, cfg.env.max_steps, false, |o, k| {
-        agent.act(o, k)
-    })?;
+    let scenarios = cfg.scenario.uniform().sample_many(&world, cfg.robot.radius, n, &mut rng)?;
+    let rollouts =
+        rollout_scenarios(&make_env(&cfg, world.clone())?, &scenarios, steps, false, |o, k| agent.act(o, k))?;
     let (s, c, t) = outcome_rates(&rollouts);
     let mut times: Vec<f64> =
         rollouts.iter().filter(|r| r.outcome == Outcome::Goal).map(|r| r.steps as f64 * cfg.robot.dt).collect();
     times.sort_by(f64::total_cmp);
     let median = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
     println!(
-        "{policy} on {map}: {n} scenarios (seed {seed}): success {:.1}%, collision {:.1}%, timeout {:.1}%, median arrival {median:.1} s",
+        "{policy} on {map}: {n} scenarios (seed {seed}, {steps} steps): success {:.1}%, collision {:.1}%, timeout {:.1}%, median arrival {median:.1} s",
         100.0 * s,
         100.0 * c,
         100.0 * t
     );
+    let sight: Vec<bool> =
+        scenarios.iter().map(|sc| world.segment_free(&sc.start.position(), &sc.goal, cfg.robot.radius)).collect();
+    for visible in [true, false] {
+        let group: Vec<_> = rollouts.iter().zip(&sight).filter(|(_, v)| **v == visible).map(|(r, _)| r).collect();
+        let ok = group.iter().filter(|r| r.outcome == Outcome::Goal).count();
+        println!(
+            "  goal {} from the start: {ok}/{} reached",
+            if visible { "in sight" } else { "out of sight" },
+            group.len()
+        );
+    }
+    for (i, (r, sc)) in rollouts.iter().zip(&scenarios).enumerate() {
+        if r.outcome != Outcome::Goal {
+            println!(
+                "  failed {i}: {:?} after {} steps, start ({:.2}, {:.2}, {:.2}) goal ({:.2}, {:.2}), {:.1} m apart, {}",
+                r.outcome,
+                r.steps,
+                sc.start.x,
+                sc.start.y,
+                sc.start.theta,
+                sc.goal.x,
+                sc.goal.y,
+                (sc.goal - sc.start.position()).norm(),
+                if sight[i] { "in sight" } else { "out of sight" }
+            );
+        }
+    }
     Ok(())
 }

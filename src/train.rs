@@ -213,14 +213,15 @@ pub struct RunOptions {
     pub quiet: bool,
 }
 
-/// The fixed evaluation set: scenarios spread over the training maps, seeded by the config.
+/// The fixed evaluation set: scenarios spread over the training maps, seeded by the config,
+/// drawn without the training curriculum.
 pub fn eval_scenarios(cfg: &ExperimentConfig, worlds: &[Arc<World>]) -> Result<Vec<(usize, Scenario)>> {
     let mut out = Vec::with_capacity(cfg.train.eval_scenarios);
     let n_maps = worlds.len();
     for (m, world) in worlds.iter().enumerate() {
         let n = cfg.train.eval_scenarios / n_maps + usize::from(m < cfg.train.eval_scenarios % n_maps);
         let mut rng = rng::stream(cfg.seed, "eval-scenarios", m as u64);
-        for s in cfg.scenario.sample_many(world, cfg.robot.radius, n, &mut rng)? {
+        for s in cfg.scenario.uniform().sample_many(world, cfg.robot.radius, n, &mut rng)? {
             out.push((m, s));
         }
     }

@@ -25,6 +25,12 @@ pub struct RewardConfig {
     pub turn: f64,
     /// Added: reward per metre of progress toward the goal in one step. Default 10.
     pub progress: f64,
+    /// Added: the progress term is `progress * (d_before - progress_gamma * d_after)`. At the
+    /// default 1 it is the plain difference; set to the agent's discount (`agent.gamma`) it is
+    /// potential-based shaping (Ng, Harada and Russell 1999), which leaves the best policy as
+    /// it is. The plain difference adds `(1 - gamma) * progress * d` of pull toward the goal
+    /// every step, which makes a wall between robot and goal a place to stay.
+    pub progress_gamma: f64,
     /// Added: one-off reward for reaching the goal. Default 50.
     pub goal_bonus: f64,
     /// Added: one-off penalty (subtracted) for a collision. Default 50: with the step penalty
@@ -62,6 +68,7 @@ impl Default for RewardConfig {
             speed: 2.0,
             turn: 0.3,
             progress: 10.0,
+            progress_gamma: 1.0,
             goal_bonus: 50.0,
             collision_penalty: 50.0,
             step_penalty: 0.4,
@@ -85,6 +92,7 @@ impl Validate for RewardConfig {
         ] {
             config::in_range(key, v, -1e6, 1e6)?;
         }
+        config::in_range("reward.progress_gamma", self.progress_gamma, 0.0, 1.0)?;
         config::in_range("reward.goal_tolerance", self.goal_tolerance, 1e-3, 100.0)?;
         config::in_range("reward.geodesic_resolution", self.geodesic_resolution, 0.01, 10.0)
     }
@@ -117,7 +125,8 @@ impl RewardConfig {
 
     /// The full reward of one step.
     pub fn reward(&self, f: &StepFacts) -> f64 {
-        let mut r = self.paper_terms(f) + self.progress * (f.goal_before - f.goal_after) - self.step_penalty;
+        let progress = self.progress * (f.goal_before - self.progress_gamma * f.goal_after);
+        let mut r = self.paper_terms(f) + progress - self.step_penalty;
         if f.collided {
             r -= self.collision_penalty;
         } else if f.reached {
@@ -145,6 +154,28 @@ mod tests {
         assert!((r.reward(&facts()) - 0.465).abs() < 1e-12);
         // The default step penalty 0.4 comes off every step.
         assert!((RewardConfig::default().reward(&facts()) - 0.065).abs() < 1e-12);
+    }
+
+    #[test]
+    fn discounted_progress_is_potential_based() {
+        let r = RewardConfig { progress_gamma: 0.99, ..RewardConfig::default() };
+        let plain = RewardConfig::default();
+        // 10 * (5 - 0.99 * 4.97) = 10 * 0.0797 = 0.797 against the plain 0.3.
+        let extra = r.reward(&facts()) - plain.reward(&facts());
+        assert!((extra - 10.0 * 0.01 * 4.97).abs() < 1e-12, "{extra}");
+        // Summed with discount over any path, the shaping telescopes to
+        // progress * (d_0 - gamma^T d_T): it depends on the ends only, not on the way.
+        let path = [6.0, 6.5, 7.2, 5.0, 3.1, 0.15];
+        let shaped: f64 = path
+            .windows(2)
+            .enumerate()
+            .map(|(t, w)| {
+                let f = StepFacts { goal_before: w[0], goal_after: w[1], ..facts() };
+                0.99f64.powi(t as i32) * (r.reward(&f) - r.paper_terms(&f) + r.step_penalty)
+            })
+            .sum();
+        let ends = 10.0 * (6.0 - 0.99f64.powi(5) * 0.15);
+        assert!((shaped - ends).abs() < 1e-9, "{shaped} vs {ends}");
     }
 
     #[test]

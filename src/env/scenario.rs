@@ -3,6 +3,11 @@
 //! As in MathWorks' example behind the paper, starts keep a clearance from obstacles (0.5 m by
 //! default) and take a uniform random heading; goals are free points at a distance drawn
 //! uniformly from a range (1 to 8 m by default) around the start.
+//!
+//! Training may draw more goals hidden behind obstacles than that uniform draw gives
+//! (`out_of_sight`, a curriculum knob): those are the queries a memoryless policy fails. Every
+//! evaluation draws from [`ScenarioConfig::uniform`], so the curriculum never changes what is
+//! measured.
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -28,11 +33,15 @@ pub struct ScenarioConfig {
     pub min_distance: Real,
     /// Largest start-goal distance, m.
     pub max_distance: Real,
+    /// Training curriculum: the fraction of scenarios redrawn until the goal is out of the
+    /// robot's line of sight from the start (the straight segment is blocked for its radius).
+    /// Default 0: the uniform draw, in which about 45% of FE's goals are out of sight.
+    pub out_of_sight: Real,
 }
 
 impl Default for ScenarioConfig {
     fn default() -> Self {
-        Self { start_clearance: 0.5, goal_clearance: 0.5, min_distance: 1.0, max_distance: 8.0 }
+        Self { start_clearance: 0.5, goal_clearance: 0.5, min_distance: 1.0, max_distance: 8.0, out_of_sight: 0.0 }
     }
 }
 
@@ -42,6 +51,7 @@ impl Validate for ScenarioConfig {
         config::in_range("scenario.goal_clearance", self.goal_clearance, 0.0, 100.0)?;
         config::in_range("scenario.min_distance", self.min_distance, 0.0, 1e5)?;
         config::in_range("scenario.max_distance", self.max_distance, 1e-3, 1e5)?;
+        config::in_range("scenario.out_of_sight", self.out_of_sight, 0.0, 1.0)?;
         if self.max_distance < self.min_distance {
             return Err(FieldError::new(
                 "scenario.max_distance",
@@ -63,12 +73,20 @@ pub struct Scenario {
 }
 
 impl ScenarioConfig {
+    /// The same draw without the training curriculum: what evaluations sample from.
+    pub fn uniform(&self) -> Self {
+        Self { out_of_sight: 0.0, ..self.clone() }
+    }
+
     /// Draws a scenario on `world` for a robot of `radius`; the clearances are at least the
     /// radius. Fails (instead of looping) when no such pair is found within
     /// [`MAX_SCENARIO_TRIES`] samples.
     pub fn sample<R: Rng + ?Sized>(&self, world: &World, radius: Real, rng: &mut R) -> Result<Scenario> {
         let start_clear = self.start_clearance.max(radius);
         let goal_clear = self.goal_clearance.max(radius);
+        // Drawn only when the curriculum is on, so a config without it keeps its exact
+        // scenario stream (and the shipped policy stays reproducible).
+        let hidden = self.out_of_sight > 0.0 && rng.random::<Real>() < self.out_of_sight;
         for _ in 0..MAX_SCENARIO_TRIES {
             let s = Point::new(rng.random::<Real>() * world.width(), rng.random::<Real>() * world.height());
             if world.clearance(&s) < start_clear {
@@ -80,15 +98,20 @@ impl ScenarioConfig {
             if !world.contains(&g) || world.clearance(&g) < goal_clear {
                 continue;
             }
+            if hidden && world.segment_free(&s, &g, radius) {
+                continue;
+            }
             let heading = rng.random::<Real>() * std::f64::consts::TAU;
             return Ok(Scenario { start: Pose::new(s.x, s.y, heading), goal: g });
         }
         Err(Error::Usage(format!(
             "map {}: found no start with clearance {start_clear} m and goal with clearance {goal_clear} m \
-             {}-{} m away in {MAX_SCENARIO_TRIES} tries: lower scenario clearances or distances, or use a map with more free space",
+             {}-{} m away{} in {MAX_SCENARIO_TRIES} tries: lower scenario clearances or distances{}, or use a map with more free space",
             world.name(),
             self.min_distance,
-            self.max_distance
+            self.max_distance,
+            if hidden { " and out of sight" } else { "" },
+            if hidden { ", set scenario.out_of_sight = 0" } else { "" }
         )))
     }
 
@@ -120,6 +143,33 @@ mod tests {
             assert!(map.world.clearance(&s.start.position()) >= 0.5);
             assert!(map.world.clearance(&s.goal) >= 0.5);
         }
+    }
+
+    #[test]
+    fn the_curriculum_hides_goals_and_uniform_turns_it_off() {
+        let map = crate::maps::load_map(std::path::Path::new("fe")).unwrap();
+        let hidden_share = |cfg: &ScenarioConfig| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+            let s = cfg.sample_many(&map.world, 0.2, 400, &mut rng).unwrap();
+            s.iter().filter(|s| !map.world.segment_free(&s.start.position(), &s.goal, 0.2)).count() as f64 / 400.0
+        };
+        let base = hidden_share(&ScenarioConfig::default());
+        let all = ScenarioConfig { out_of_sight: 1.0, ..ScenarioConfig::default() };
+        let half = ScenarioConfig { out_of_sight: 0.5, ..ScenarioConfig::default() };
+        assert!((0.3..0.6).contains(&base), "uniform draw: {base}");
+        assert_eq!(hidden_share(&all), 1.0);
+        let h = hidden_share(&half);
+        assert!(h > base + 0.15 && h < 1.0, "half the draws hidden: {h} against {base}");
+        assert_eq!(hidden_share(&all.uniform()), base);
+    }
+
+    #[test]
+    fn a_map_without_hidden_goals_names_the_curriculum() {
+        let open = World::new("open", 10.0, 10.0, vec![]).unwrap();
+        let cfg = ScenarioConfig { out_of_sight: 1.0, ..ScenarioConfig::default() };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let err = cfg.sample(&open, 0.2, &mut rng).unwrap_err().to_string();
+        assert!(err.contains("scenario.out_of_sight"), "{err}");
     }
 
     #[test]

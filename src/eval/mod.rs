@@ -344,7 +344,7 @@ impl Evaluator {
             )));
         }
         self.check_plan(plan, Some(n))?;
-        let sampler = ScenarioConfig { min_distance, max_distance: diagonal, ..self.cfg.scenario.clone() };
+        let sampler = ScenarioConfig { min_distance, max_distance: diagonal, ..self.cfg.scenario.uniform() };
         let mut rng = rng::stream(plan.seed, "eval-scenarios", 0);
         let mut cases = Vec::with_capacity(n);
         let mut tries = 0;
