@@ -54,9 +54,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for (i, (r, sc)) in rollouts.iter().zip(&scenarios).enumerate() {
         if r.outcome != Outcome::Goal {
             println!(
-                "  failed {i}: {:?} after {} steps, start ({:.2}, {:.2}, {:.2}) goal ({:.2}, {:.2}), {:.1} m apart, {}",
+                "  failed {i}: {:?} after {} steps and {:.1} m, start ({:.2}, {:.2}, {:.2}) goal ({:.2}, {:.2}), {:.1} m apart, {}",
                 r.outcome,
                 r.steps,
+                r.path_length,
                 sc.start.x,
                 sc.start.y,
                 sc.start.theta,

@@ -37,11 +37,22 @@ pub struct ScenarioConfig {
     /// robot's line of sight from the start (the straight segment is blocked for its radius).
     /// Default 0: the uniform draw, in which about 45% of FE's goals are out of sight.
     pub out_of_sight: Real,
+    /// Training curriculum: the probability that an episode that failed (collision or step
+    /// limit) is run again from the same start and goal, so the agent meets its hard cases
+    /// more often. Default 0.
+    pub retry_failed: Real,
 }
 
 impl Default for ScenarioConfig {
     fn default() -> Self {
-        Self { start_clearance: 0.5, goal_clearance: 0.5, min_distance: 1.0, max_distance: 8.0, out_of_sight: 0.0 }
+        Self {
+            start_clearance: 0.5,
+            goal_clearance: 0.5,
+            min_distance: 1.0,
+            max_distance: 8.0,
+            out_of_sight: 0.0,
+            retry_failed: 0.0,
+        }
     }
 }
 
@@ -52,6 +63,7 @@ impl Validate for ScenarioConfig {
         config::in_range("scenario.min_distance", self.min_distance, 0.0, 1e5)?;
         config::in_range("scenario.max_distance", self.max_distance, 1e-3, 1e5)?;
         config::in_range("scenario.out_of_sight", self.out_of_sight, 0.0, 1.0)?;
+        config::in_range("scenario.retry_failed", self.retry_failed, 0.0, 1.0)?;
         if self.max_distance < self.min_distance {
             return Err(FieldError::new(
                 "scenario.max_distance",
@@ -75,7 +87,7 @@ pub struct Scenario {
 impl ScenarioConfig {
     /// The same draw without the training curriculum: what evaluations sample from.
     pub fn uniform(&self) -> Self {
-        Self { out_of_sight: 0.0, ..self.clone() }
+        Self { out_of_sight: 0.0, retry_failed: 0.0, ..self.clone() }
     }
 
     /// Draws a scenario on `world` for a robot of `radius`; the clearances are at least the

@@ -10,7 +10,9 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use super::{EnvConfig, NavEnv, NavState, Outcome, RewardConfig, ScenarioConfig, StepResult};
+use rand::Rng;
+
+use super::{EnvConfig, NavEnv, NavState, Outcome, RewardConfig, Scenario, ScenarioConfig, StepResult};
 use crate::error::{Error, Result};
 use crate::lidar::Lidar;
 use crate::rng::{self, StreamRng};
@@ -39,6 +41,12 @@ struct Slot {
     episodes: u64,
     reward: f64,
     scenario_rng: StreamRng,
+    /// The running episode's scenario, kept while it may be retried (`scenario.retry_failed`).
+    #[serde(default)]
+    current: Option<Scenario>,
+    /// Run `current` again at the next reset.
+    #[serde(default)]
+    retry: bool,
 }
 
 /// The mutable state of a [`VecEnv`], for checkpoints.
@@ -92,7 +100,14 @@ impl VecEnv {
                 reward.clone(),
                 noise,
             )?);
-            slots.push(Slot { map, episodes: 0, reward: 0.0, scenario_rng: rng::stream(seed, "scenario", i as u64) });
+            slots.push(Slot {
+                map,
+                episodes: 0,
+                reward: 0.0,
+                scenario_rng: rng::stream(seed, "scenario", i as u64),
+                current: None,
+                retry: false,
+            });
         }
         let mut v = Self {
             worlds,
@@ -109,12 +124,19 @@ impl VecEnv {
         Ok(v)
     }
 
-    /// Draws a new scenario for environment `i` on its current map.
+    /// Starts environment `i` on its current map: the failed scenario again when it is due a
+    /// retry, else a new draw.
     fn reset_env(&mut self, i: usize) -> Result<()> {
         let slot = &mut self.slots[i];
         let world = &self.worlds[slot.map];
         let env = &mut self.envs[i];
-        let s = self.scenario.sample(world, env.robot().radius(), &mut slot.scenario_rng)?;
+        let s = match slot.current.filter(|_| std::mem::take(&mut slot.retry)) {
+            Some(s) => s,
+            None => self.scenario.sample(world, env.robot().radius(), &mut slot.scenario_rng)?,
+        };
+        if self.scenario.retry_failed > 0.0 {
+            slot.current = Some(s);
+        }
         if !Arc::ptr_eq(env.world(), world) {
             env.set_world(world.clone())?;
         }
@@ -187,7 +209,13 @@ impl VecEnv {
                     outcome: r.outcome,
                 });
                 slot.episodes += 1;
-                slot.map = (slot.map + 1) % self.worlds.len();
+                // The draw happens only when retries are configured, so configs without them
+                // keep their exact scenario stream.
+                let p = self.scenario.retry_failed;
+                slot.retry = p > 0.0 && r.outcome != Outcome::Goal && slot.scenario_rng.random::<f64>() < p;
+                if !slot.retry {
+                    slot.map = (slot.map + 1) % self.worlds.len();
+                }
                 self.reset_env(i)?;
             } else {
                 self.obs[i * d..(i + 1) * d].copy_from_slice(&self.next_obs[i * d..(i + 1) * d]);
@@ -221,5 +249,52 @@ impl VecEnv {
             self.envs[i].observe(&mut self.obs[i * d..(i + 1) * d]);
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lidar::LidarConfig;
+    use crate::robot::RobotConfig;
+
+    /// Two environments on FE whose episodes end by the step limit after 3 steps.
+    fn vec_env(retry_failed: f64) -> VecEnv {
+        let world = Arc::new(crate::maps::load_map(std::path::Path::new("fe")).unwrap().world);
+        VecEnv::new(
+            vec![world],
+            DiffDrive::new(RobotConfig::default()),
+            Lidar::new(LidarConfig::default()),
+            EnvConfig { max_steps: 3, ..EnvConfig::default() },
+            RewardConfig::default(),
+            ScenarioConfig { retry_failed, ..ScenarioConfig::default() },
+            2,
+            9,
+        )
+        .unwrap()
+    }
+
+    /// Start and goal of each environment's episode after `episodes` standing-still episodes.
+    fn starts(v: &mut VecEnv, episodes: usize) -> Vec<Vec<(f64, f64, f64, f64)>> {
+        let (mut results, mut finished) = (Vec::new(), Vec::new());
+        let mut out = Vec::new();
+        for _ in 0..episodes {
+            out.push(v.envs().iter().map(|e| (e.pose().x, e.pose().y, e.goal().x, e.goal().y)).collect());
+            for _ in 0..3 {
+                v.step(&[-1.0, 0.0, -1.0, 0.0], &mut results, &mut finished).unwrap();
+            }
+            assert_eq!(finished.len(), 2, "both episodes time out together");
+        }
+        out
+    }
+
+    #[test]
+    fn failed_episodes_are_retried_only_when_configured() {
+        let always = starts(&mut vec_env(1.0), 3);
+        assert!(always.windows(2).all(|w| w[0] == w[1]), "retry 1 repeats the scenario: {always:?}");
+        let never = starts(&mut vec_env(0.0), 3);
+        assert!(never.windows(2).all(|w| w[0] != w[1]), "retry 0 draws anew: {never:?}");
+        // Without retries the first scenarios are what the plain stream gives.
+        assert_eq!(always[0], never[0]);
     }
 }
