@@ -13,6 +13,7 @@ pub mod config;
 pub mod curves;
 pub mod env;
 pub mod error;
+pub mod escape;
 pub mod eval;
 pub mod geometry;
 pub mod lidar;

@@ -31,6 +31,7 @@ use crate::env::{
     EpisodeSummary, NavEnv, Outcome, Scenario, StepResult, VecEnv, VecEnvState, outcome_rates, rollout_scenarios,
 };
 use crate::error::{Error, FieldError, Result};
+use crate::escape::{Escape, EscapeConfig, EscapeSlot};
 use crate::lidar::Lidar;
 use crate::maps::load_map;
 use crate::rl::checkpoint::Bundle;
@@ -85,6 +86,8 @@ pub struct TrainConfig {
     pub stop_mean_reward: Option<f64>,
     /// Stop once a periodic evaluation's success rate reaches this fraction.
     pub stop_success_rate: Option<f64>,
+    /// Escape exploration for robots that stay in place (`[train.escape]`, off by default).
+    pub escape: EscapeConfig,
 }
 
 impl Default for TrainConfig {
@@ -103,6 +106,7 @@ impl Default for TrainConfig {
             window: 50,
             stop_mean_reward: None,
             stop_success_rate: None,
+            escape: EscapeConfig::default(),
         }
     }
 }
@@ -123,6 +127,7 @@ impl Validate for TrainConfig {
         }
         config::count_in_range("train.eval_scenarios", self.eval_scenarios, 1, 100_000)?;
         config::count_in_range("train.window", self.window, 1, 1_000_000)?;
+        self.escape.validate()?;
         if let Some(s) = self.stop_success_rate {
             config::in_range("train.stop_success_rate", s, 0.0, 1.0)?;
         }
@@ -193,6 +198,9 @@ struct TrainState {
     replay_rng: StreamRng,
     noise: NoiseState,
     envs: VecEnvState,
+    /// Escape exploration per environment (absent in checkpoints of older builds).
+    #[serde(default)]
+    escape: Vec<EscapeSlot>,
     window: VecDeque<(f64, bool)>,
     last_eval: Option<EvalPoint>,
     best_eval: Option<EvalPoint>,
@@ -300,6 +308,7 @@ struct Trainer {
     agent: Agent,
     replay: ReplayBuffer,
     noise: ActionNoise,
+    escape: Escape,
     envs: VecEnv,
     state: TrainState,
     eval_set: Vec<(usize, Scenario)>,
@@ -348,6 +357,7 @@ impl Trainer {
         let replay = ReplayBuffer::new(cfg.agent.buffer_capacity, obs_dim, ACTION_DIM)?;
         let noise = ActionNoise::new(&cfg.agent.noise, cfg.train.n_envs, ACTION_DIM);
         let envs = Self::make_envs(&cfg, &worlds)?;
+        let escape = Escape::new(&cfg.train.escape, &envs.positions());
         let eval_set = eval_scenarios(&cfg, &worlds)?;
         // Created (with its parents) only after everything that can fail on the config and the
         // maps has succeeded, so a refused run leaves no empty directory behind.
@@ -362,6 +372,7 @@ impl Trainer {
             replay_rng: rng::stream(seed, "replay", 0),
             noise: noise.state().clone(),
             envs: envs.state(),
+            escape: escape.slots().to_vec(),
             window: VecDeque::new(),
             last_eval: None,
             best_eval: None,
@@ -382,6 +393,7 @@ impl Trainer {
             agent,
             replay,
             noise,
+            escape,
             envs,
             state,
             eval_set,
@@ -465,6 +477,13 @@ impl Trainer {
             .ok_or_else(|| Error::checkpoint(&path, "the saved exploration noise does not match train.n_envs"))?;
         let mut envs = Self::make_envs(&cfg, &worlds)?;
         envs.restore(state.envs.clone()).map_err(|e| Error::checkpoint(&path, e.to_string()))?;
+        let escape = if state.escape.is_empty() {
+            Escape::new(&cfg.train.escape, &envs.positions())
+        } else {
+            Escape::from_slots(&cfg.train.escape, state.escape.clone(), cfg.train.n_envs).ok_or_else(|| {
+                Error::checkpoint(&path, "the saved escape exploration state does not match train.n_envs")
+            })?
+        };
         let eval_set = eval_scenarios(&cfg, &worlds)?;
         truncate_logs(out, state.steps)?;
         Ok(Self {
@@ -473,6 +492,7 @@ impl Trainer {
             agent,
             replay,
             noise,
+            escape,
             envs,
             state,
             eval_set,
@@ -488,6 +508,7 @@ impl Trainer {
         self.agent.save_parts(&mut bundle)?;
         self.state.noise = self.noise.state().clone();
         self.state.envs = self.envs.state();
+        self.state.escape = self.escape.slots().to_vec();
         let state = serde_json::to_vec(&self.state)
             .map_err(|e| Error::Usage(format!("cannot serialise the training state: {e}")))?;
         bundle.insert("train.state", state);
@@ -548,9 +569,18 @@ impl Trainer {
                         let a = &mut actions[i * ACTION_DIM + k];
                         *a = (*a + noise_buf[k]).clamp(-1.0, 1.0);
                     }
+                    if let Some(held) = self.escape.action(i) {
+                        actions[i * ACTION_DIM..(i + 1) * ACTION_DIM].copy_from_slice(&held);
+                    }
                 }
             }
             self.envs.step(&actions, &mut results, &mut finished)?;
+            if self.escape.enabled() {
+                for (i, p) in self.envs.positions().into_iter().enumerate() {
+                    let new_episode = finished.iter().any(|f| f.env == i);
+                    self.escape.after_step(i, p, new_episode, &mut self.state.explore_rng);
+                }
+            }
             // Store.
             let next = self.envs.next_observations();
             for (i, r) in results.iter().enumerate() {

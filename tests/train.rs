@@ -56,10 +56,16 @@ fn parts(dir: &Path) -> Vec<(String, Vec<u8>)> {
     names.into_iter().map(|n| (n.clone(), b.get(&n).unwrap().to_vec())).collect()
 }
 
+/// SMALL with both training curricula that carry state across steps: failed episodes retried
+/// and escape exploration.
+fn small_with_curricula() -> String {
+    SMALL.replace("[env]", "retry_failed = 0.5\n[env]") + "[train.escape]\nwindow = 20\nsteps = 10\n"
+}
+
 #[test]
 fn resume_continues_bit_for_bit_and_runs_reproduce() {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = experiment(dir.path(), SMALL);
+    let cfg = experiment(dir.path(), &small_with_curricula());
     let (a, b, c) = (dir.path().join("a"), dir.path().join("b"), dir.path().join("c"));
     // N + M in one go.
     run(&cfg, &a, false, |_| {}).unwrap();
@@ -90,6 +96,14 @@ fn resume_continues_bit_for_bit_and_runs_reproduce() {
     let pd = parts(&d);
     let actor = |p: &[(String, Vec<u8>)]| p.iter().find(|x| x.0 == "agent.actor").unwrap().1.clone();
     assert_ne!(actor(&pa), actor(&pd));
+    // The curricula took part: without them the same seed trains other weights.
+    let e = dir.path().join("e");
+    run(&cfg, &e, false, |c| {
+        c.scenario.retry_failed = 0.0;
+        c.train.escape.window = 0;
+    })
+    .unwrap();
+    assert_ne!(actor(&pa), actor(&parts(&e)));
 }
 
 #[test]

@@ -171,6 +171,11 @@ impl VecEnv {
         &self.next_obs
     }
 
+    /// Every robot's position.
+    pub fn positions(&self) -> Vec<crate::geometry::Point> {
+        self.envs.iter().map(|e| e.pose().position()).collect()
+    }
+
     /// The environments (read-only).
     pub fn envs(&self) -> &[NavEnv] {
         &self.envs
