@@ -199,7 +199,7 @@ fn shipped_policy_loads_and_drives() {
     })
     .unwrap();
     let (success, collision, _) = outcome_rates(&rollouts);
-    // Measured 86% success and 1.5% collisions on 200 such scenarios (README); 40 scenarios
+    // Measured 86.5% success and 2.0% collisions on 200 such scenarios (README); 40 scenarios
     // leave room for sampling noise but not for a broken policy.
     assert!(success >= 0.7 && collision <= 0.1, "success {success}, collision {collision}");
 }
