@@ -1,6 +1,6 @@
 //! Scores a trained policy on seeded random scenarios of a map, the way issue 4 measures it:
 //! deterministic actions, start and goal drawn with the policy's own `[scenario]` settings
-//! (without the training curriculum `out_of_sight`).
+//! (without the training curricula `out_of_sight` and `retry_failed`).
 //!
 //! `cargo run --release --example score_policy -- POLICY.bin [MAP] [N] [SEED] [STEPS]`
 //! (defaults: fe, 200, 2024, the policy's `env.max_steps`).
