@@ -263,7 +263,9 @@ impl NavEnv {
         let (before, after) = self.progress_between(&from.position(), &to.position());
         let reached = !collided && self.goal_distance() <= self.reward.goal_tolerance;
         let d_min = self.state.scan.iter().copied().fold(Real::INFINITY, Real::min);
-        let facts = StepFacts { d_min, v, w, goal_before: before, goal_after: after, reached, collided };
+        let c = &self.robot.config;
+        let stillness = (1.0 - v / c.v_max).clamp(0.0, 1.0) * (1.0 - w.abs() / c.w_max).clamp(0.0, 1.0);
+        let facts = StepFacts { d_min, v, w, goal_before: before, goal_after: after, reached, collided, stillness };
         let reward = self.reward.reward(&facts);
         let outcome = if collided {
             Outcome::Collision

@@ -40,6 +40,11 @@ pub struct RewardConfig {
     /// terms (0.135 + 0.18), so that driving around never pays: without it the agent learns
     /// to collect the speed and clearance terms until the time limit instead of arriving.
     pub step_penalty: f64,
+    /// Added: penalty per step for standing still, scaled by how still the command was:
+    /// `idle_penalty * (1 - v / v_max) * (1 - |w| / w_max)`. A memoryless deterministic policy
+    /// that stops in front of a wall stays there for good; this makes stopping cost more than
+    /// turning. Default 0.
+    pub idle_penalty: f64,
     /// The goal counts as reached within this distance of the robot centre, m. Default 0.2.
     pub goal_tolerance: f64,
     /// Added: how `progress` measures the distance to the goal: `"euclidean"` (straight
@@ -72,6 +77,7 @@ impl Default for RewardConfig {
             goal_bonus: 50.0,
             collision_penalty: 50.0,
             step_penalty: 0.4,
+            idle_penalty: 0.0,
             goal_tolerance: 0.2,
             progress_metric: ProgressMetric::Euclidean,
             geodesic_resolution: 0.1,
@@ -89,6 +95,7 @@ impl Validate for RewardConfig {
             ("reward.goal_bonus", self.goal_bonus),
             ("reward.collision_penalty", self.collision_penalty),
             ("reward.step_penalty", self.step_penalty),
+            ("reward.idle_penalty", self.idle_penalty),
         ] {
             config::in_range(key, v, -1e6, 1e6)?;
         }
@@ -115,6 +122,9 @@ pub struct StepFacts {
     pub reached: bool,
     /// The robot collided.
     pub collided: bool,
+    /// How still the command was: `(1 - v / v_max) * (1 - |w| / w_max)`, 1 standing still,
+    /// 0 at full speed or full turn.
+    pub stillness: f64,
 }
 
 impl RewardConfig {
@@ -126,7 +136,7 @@ impl RewardConfig {
     /// The full reward of one step.
     pub fn reward(&self, f: &StepFacts) -> f64 {
         let progress = self.progress * (f.goal_before - self.progress_gamma * f.goal_after);
-        let mut r = self.paper_terms(f) + progress - self.step_penalty;
+        let mut r = self.paper_terms(f) + progress - self.step_penalty - self.idle_penalty * f.stillness;
         if f.collided {
             r -= self.collision_penalty;
         } else if f.reached {
@@ -141,7 +151,16 @@ mod tests {
     use super::*;
 
     fn facts() -> StepFacts {
-        StepFacts { d_min: 2.0, v: 0.3, w: -0.5, goal_before: 5.0, goal_after: 4.97, reached: false, collided: false }
+        StepFacts {
+            d_min: 2.0,
+            v: 0.3,
+            w: -0.5,
+            goal_before: 5.0,
+            goal_after: 4.97,
+            reached: false,
+            collided: false,
+            stillness: 0.0,
+        }
     }
 
     #[test]
@@ -176,6 +195,18 @@ mod tests {
             .sum();
         let ends = 10.0 * (6.0 - 0.99f64.powi(5) * 0.15);
         assert!((shaped - ends).abs() < 1e-9, "{shaped} vs {ends}");
+    }
+
+    #[test]
+    fn standing_still_costs_the_idle_penalty() {
+        let r = RewardConfig { idle_penalty: 0.5, ..RewardConfig::default() };
+        let plain = RewardConfig::default();
+        let still = StepFacts { v: 0.0, w: 0.0, goal_after: 5.0, stillness: 1.0, ..facts() };
+        assert!((plain.reward(&still) - r.reward(&still) - 0.5).abs() < 1e-12);
+        // Half speed, half turn: a quarter of it.
+        let slow = StepFacts { stillness: 0.25, ..facts() };
+        assert!((plain.reward(&slow) - r.reward(&slow) - 0.125).abs() < 1e-12);
+        assert_eq!(plain.reward(&facts()), r.reward(&facts()));
     }
 
     #[test]
