@@ -186,9 +186,14 @@ eval_scenarios = 50
 }
 
 #[test]
-fn shipped_policy_loads_and_drives() {
-    // The policy under checkpoints/ must stay loadable by this build and keep driving.
-    let path = Path::new("checkpoints/ddpg-fe/policy.bin");
+fn shipped_policies_load_and_drive() {
+    // Both policies under checkpoints/ must stay loadable by this build and keep driving.
+    for file in ["policy.bin", "best.bin"] {
+        shipped_policy_drives(&Path::new("checkpoints/ddpg-fe").join(file));
+    }
+}
+
+fn shipped_policy_drives(path: &Path) {
     let (agent, cfg) = prm_ddpg::train::load_policy(path).unwrap();
     assert_eq!(cfg.lidar.beams, 7);
     let world = Arc::new(prm_ddpg::maps::load_map(Path::new("fe")).unwrap().world);
@@ -199,7 +204,8 @@ fn shipped_policy_loads_and_drives() {
     })
     .unwrap();
     let (success, collision, _) = outcome_rates(&rollouts);
-    // Measured 86.5% success and 2.0% collisions on 200 such scenarios (README); 40 scenarios
-    // leave room for sampling noise but not for a broken policy.
-    assert!(success >= 0.7 && collision <= 0.1, "success {success}, collision {collision}");
+    // Measured 86.5% (policy.bin) and 89% (best.bin) success with at most 2% collisions on 200
+    // such scenarios (README); 40 scenarios leave room for sampling noise but not for a broken
+    // policy.
+    assert!(success >= 0.7 && collision <= 0.1, "{}: success {success}, collision {collision}", path.display());
 }
