@@ -17,6 +17,7 @@ use prm_ddpg::maps::load_map;
 use prm_ddpg::train::{load_policy, make_env};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    prm_ddpg::cli::default_sigpipe();
     let args: Vec<String> = std::env::args().skip(1).collect();
     let policy = args.first().ok_or("usage: score_policy POLICY.bin [MAP] [N] [SEED] [STEPS]")?;
     let map = args.get(1).map(String::as_str).unwrap_or("fe");

@@ -2,26 +2,8 @@
 
 use clap::Parser;
 
-/// Lets `prm-ddpg eval ... | head` end quietly, as other command-line tools do, instead of
-/// panicking in `println!` when the reader closes the pipe: Rust ignores SIGPIPE by default.
-#[cfg(unix)]
-fn default_sigpipe() {
-    const SIGPIPE: i32 = 13; // the same on Linux, macOS and the BSDs
-    const SIG_DFL: usize = 0;
-    unsafe extern "C" {
-        fn signal(signum: i32, handler: usize) -> usize;
-    }
-    // SAFETY: restoring the default disposition of one signal before any thread starts.
-    unsafe {
-        signal(SIGPIPE, SIG_DFL);
-    }
-}
-
-#[cfg(not(unix))]
-fn default_sigpipe() {}
-
 fn main() -> std::process::ExitCode {
-    default_sigpipe();
+    prm_ddpg::cli::default_sigpipe();
     let cli = prm_ddpg::cli::Cli::parse();
     match prm_ddpg::cli::run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -14,6 +14,26 @@ pub mod plan;
 pub mod plot;
 pub mod train;
 
+/// Lets `prm-ddpg eval ... | head` (and the examples) end quietly, as other command-line
+/// tools do, instead of panicking in `println!` when the reader closes the pipe: Rust ignores
+/// SIGPIPE by default. Call it first thing in `main`.
+#[cfg(unix)]
+pub fn default_sigpipe() {
+    const SIGPIPE: i32 = 13; // the same on Linux, macOS and the BSDs
+    const SIG_DFL: usize = 0;
+    unsafe extern "C" {
+        fn signal(signum: i32, handler: usize) -> usize;
+    }
+    // SAFETY: restoring the default disposition of one signal before any thread starts.
+    unsafe {
+        signal(SIGPIPE, SIG_DFL);
+    }
+}
+
+/// Nothing to do where there is no SIGPIPE.
+#[cfg(not(unix))]
+pub fn default_sigpipe() {}
+
 /// prm-ddpg: train and evaluate hybrid PRM + DDPG navigation for a differential-drive robot.
 #[derive(Debug, Parser)]
 #[command(name = "prm-ddpg", version, about)]
