@@ -576,9 +576,9 @@ impl Trainer {
             }
             self.envs.step(&actions, &mut results, &mut finished)?;
             if self.escape.enabled() {
-                for (i, p) in self.envs.positions().into_iter().enumerate() {
+                for (i, env) in self.envs.envs().iter().enumerate() {
                     let new_episode = finished.iter().any(|f| f.env == i);
-                    self.escape.after_step(i, p, new_episode, &mut self.state.explore_rng);
+                    self.escape.after_step(i, env.pose().position(), new_episode, &mut self.state.explore_rng);
                 }
             }
             // Store.

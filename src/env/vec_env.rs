@@ -44,9 +44,6 @@ struct Slot {
     /// The running episode's scenario, kept while it may be retried (`scenario.retry_failed`).
     #[serde(default)]
     current: Option<Scenario>,
-    /// Run `current` again at the next reset.
-    #[serde(default)]
-    retry: bool,
 }
 
 /// The mutable state of a [`VecEnv`], for checkpoints.
@@ -106,7 +103,6 @@ impl VecEnv {
                 reward: 0.0,
                 scenario_rng: rng::stream(seed, "scenario", i as u64),
                 current: None,
-                retry: false,
             });
         }
         let mut v = Self {
@@ -119,18 +115,18 @@ impl VecEnv {
             next_obs: vec![0.0; n_envs * obs_dim],
         };
         for i in 0..n_envs {
-            v.reset_env(i)?;
+            v.reset_env(i, false)?;
         }
         Ok(v)
     }
 
-    /// Starts environment `i` on its current map: the failed scenario again when it is due a
-    /// retry, else a new draw.
-    fn reset_env(&mut self, i: usize) -> Result<()> {
+    /// Starts environment `i` on its current map: its last scenario again when `retry`, else a
+    /// new draw.
+    fn reset_env(&mut self, i: usize, retry: bool) -> Result<()> {
         let slot = &mut self.slots[i];
         let world = &self.worlds[slot.map];
         let env = &mut self.envs[i];
-        let s = match slot.current.filter(|_| std::mem::take(&mut slot.retry)) {
+        let s = match slot.current.filter(|_| retry) {
             Some(s) => s,
             None => self.scenario.sample(world, env.robot().radius(), &mut slot.scenario_rng)?,
         };
@@ -217,11 +213,11 @@ impl VecEnv {
                 // The draw happens only when retries are configured, so configs without them
                 // keep their exact scenario stream.
                 let p = self.scenario.retry_failed;
-                slot.retry = p > 0.0 && r.outcome != Outcome::Goal && slot.scenario_rng.random::<f64>() < p;
-                if !slot.retry {
+                let retry = p > 0.0 && r.outcome != Outcome::Goal && slot.scenario_rng.random::<f64>() < p;
+                if !retry {
                     slot.map = (slot.map + 1) % self.worlds.len();
                 }
-                self.reset_env(i)?;
+                self.reset_env(i, retry)?;
             } else {
                 self.obs[i * d..(i + 1) * d].copy_from_slice(&self.next_obs[i * d..(i + 1) * d]);
             }
