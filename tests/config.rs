@@ -38,6 +38,10 @@ fn bad_values_name_file_key_and_range() {
     assert!(e.contains("scenario.max_distance"), "{e}");
     let e = load_text("[map]\ntrain = []\n");
     assert!(e.contains("map.train"), "{e}");
+    let e = load_text("[reward]\ngeodesic_margin = -0.1\n");
+    assert!(e.contains("reward.geodesic_margin = -0.1"), "{e}");
+    let e = load_text("[reward]\ngeodesic_margin_weight = 0.5\n");
+    assert!(e.contains("reward.geodesic_margin_weight = 0.5"), "{e}");
 }
 
 #[test]

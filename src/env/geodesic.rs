@@ -7,12 +7,55 @@
 //! bilinear interpolation so one 3 cm step changes it smoothly. Being 8-connected, the field
 //! overestimates free-space distances by up to about 8% plus a cell; only its differences
 //! between steps enter the reward.
+//!
+//! A shortest path grazes every obstacle it passes at exactly the robot's radius, so progress
+//! along it pays for driving with no clearance at all. A [`CostGrid`] with a margin counts
+//! path length within that margin of an obstacle several times over: the field then pays the
+//! way around with room to spare, while a robot inside the margin still has a field to follow.
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
+use crate::error::Result;
 use crate::geometry::{Point, Real};
 use crate::planning::astar::OccupancyGrid;
+use crate::world::World;
+
+/// The free cells of a world for a disc robot and what a step into each one costs: its length,
+/// times `near_weight` where the cell lies within the margin of an obstacle.
+#[derive(Debug, Clone)]
+pub struct CostGrid {
+    free: OccupancyGrid,
+    /// The grid inflated by radius plus margin, when there is a margin.
+    near: Option<OccupancyGrid>,
+    near_weight: f32,
+}
+
+impl CostGrid {
+    /// Rasterises `world` at `resolution` for a robot of `radius`; cells whose clearance is
+    /// below `radius + margin` cost `near_weight` times their length (`margin = 0`: none do).
+    /// Fails when the grid would exceed the planner's cell limit.
+    pub fn new(world: &World, radius: Real, margin: Real, near_weight: Real, resolution: Real) -> Result<Self> {
+        let free = OccupancyGrid::new(world, radius, resolution)?;
+        let near = if margin > 0.0 { Some(OccupancyGrid::new(world, radius + margin, resolution)?) } else { None };
+        Ok(Self { free, near, near_weight: near_weight as f32 })
+    }
+
+    /// Cost factor of a step into the free cell `(i, j)`.
+    fn weight(&self, i: i64, j: i64) -> f32 {
+        match &self.near {
+            Some(near) if !near.is_free(i, j) => self.near_weight,
+            _ => 1.0,
+        }
+    }
+}
+
+impl From<OccupancyGrid> for CostGrid {
+    /// Every free cell at its plain length.
+    fn from(free: OccupancyGrid) -> Self {
+        Self { free, near: None, near_weight: 1.0 }
+    }
+}
 
 /// Distances from every free cell to one goal, metres (infinite where unreachable).
 #[derive(Debug, Clone)]
@@ -42,9 +85,10 @@ impl Ord for Entry {
 }
 
 impl DistanceField {
-    /// Dijkstra from `goal` over the free cells of `grid`. The goal's own cell is the source
+    /// Dijkstra from `goal` over the free cells of `costs`. The goal's own cell is the source
     /// even if the grid calls it blocked, so a goal close to a wall still has a field.
-    pub fn new(grid: &OccupancyGrid, goal: &Point) -> Self {
+    pub fn new(costs: &CostGrid, goal: &Point) -> Self {
+        let grid = &costs.free;
         let (nx, ny) = grid.dims();
         let res = grid.resolution();
         let mut dist = vec![f32::INFINITY; nx * ny];
@@ -71,7 +115,7 @@ impl DistanceField {
                     continue;
                 }
                 let n = b as usize * nx + a as usize;
-                let nd = d + if di != 0 && dj != 0 { diag } else { straight };
+                let nd = d + costs.weight(a, b) * if di != 0 && dj != 0 { diag } else { straight };
                 if nd < dist[n] {
                     dist[n] = nd;
                     heap.push(Entry(nd, n));
@@ -128,7 +172,7 @@ mod tests {
         let world = World::new("w", 10.0, 10.0, vec![wall]).unwrap();
         let grid = OccupancyGrid::new(&world, 0.2, 0.1).unwrap();
         let goal = Point::new(7.0, 2.0);
-        let f = DistanceField::new(&grid, &goal);
+        let f = DistanceField::new(&grid.into(), &goal);
         // 8-connected grid distances run up to 8% long, plus up to a cell of offset.
         let near = f.distance(&Point::new(6.0, 2.0)).unwrap();
         assert!(near > 1.0 - 0.01 && near < 1.0 * 1.08 + 0.1, "{near}");
@@ -138,5 +182,20 @@ mod tests {
         assert!(behind > around - 0.1 && behind < around * 1.08 + 0.1, "{behind} vs {around}");
         // Moving up along the wall gets closer along the path although not in a straight line.
         assert!(f.distance(&Point::new(2.0, 4.0)).unwrap() < behind);
+
+        // With a 0.5 m margin at three times the cost, the cheapest way keeps 0.5 m more room:
+        // it passes (3.3, 8.7) and (5.7, 8.7) instead of grazing the wall's top.
+        let costs = CostGrid::new(&world, 0.2, 0.5, 3.0, 0.1).unwrap();
+        let g = DistanceField::new(&costs, &goal);
+        let roomy = g.distance(&Point::new(2.0, 2.0)).unwrap();
+        let wide = 2.0 * (1.3f64.powi(2) + 6.7f64.powi(2)).sqrt() + 2.4;
+        assert!(roomy > wide - 0.1 && roomy < wide * 1.08 + 0.1, "{roomy} vs {wide}");
+        // Far from every obstacle the margin changes nothing.
+        let open = g.distance(&Point::new(6.0, 2.0)).unwrap();
+        assert!((open - near).abs() < 1e-9, "{open} vs {near}");
+        // Right beside the wall the robot is inside the margin and still has a field, dearer
+        // than without the margin.
+        let hugging = Point::new(3.75, 2.0);
+        assert!(g.distance(&hugging).unwrap() > f.distance(&hugging).unwrap() + 0.5);
     }
 }

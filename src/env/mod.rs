@@ -22,7 +22,7 @@ mod rollout;
 mod scenario;
 mod vec_env;
 
-pub use geodesic::DistanceField;
+pub use geodesic::{CostGrid, DistanceField};
 pub use nav::{NavEnv, NavState, Outcome, StepResult, obs_dim};
 pub use reward::{ProgressMetric, RewardConfig, StepFacts};
 pub use rollout::{Rollout, outcome_rates, rollout_scenarios};

@@ -4,11 +4,10 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use super::{DistanceField, EnvConfig, ProgressMetric, RewardConfig, StepFacts};
+use super::{CostGrid, DistanceField, EnvConfig, ProgressMetric, RewardConfig, StepFacts};
 use crate::error::Result;
 use crate::geometry::{Point, Real};
 use crate::lidar::Lidar;
-use crate::planning::astar::OccupancyGrid;
 use crate::rng::StreamRng;
 use crate::robot::{DiffDrive, Pose, wrap_angle};
 use crate::world::World;
@@ -85,7 +84,7 @@ pub struct NavEnv {
     reward: RewardConfig,
     state: NavState,
     /// The world rasterised for the robot, when progress is geodesic.
-    grid: Option<Arc<OccupancyGrid>>,
+    grid: Option<Arc<CostGrid>>,
     /// Geodesic distances to the current goal, when progress is geodesic.
     field: Option<DistanceField>,
 }
@@ -114,12 +113,16 @@ impl NavEnv {
         Ok(Self { world, robot, lidar, env, reward, state, grid, field: None })
     }
 
-    fn grid_for(world: &World, robot: &DiffDrive, reward: &RewardConfig) -> Result<Option<Arc<OccupancyGrid>>> {
+    fn grid_for(world: &World, robot: &DiffDrive, reward: &RewardConfig) -> Result<Option<Arc<CostGrid>>> {
         Ok(match reward.progress_metric {
             ProgressMetric::Euclidean => None,
-            ProgressMetric::Geodesic => {
-                Some(Arc::new(OccupancyGrid::new(world, robot.radius(), reward.geodesic_resolution)?))
-            }
+            ProgressMetric::Geodesic => Some(Arc::new(CostGrid::new(
+                world,
+                robot.radius(),
+                reward.geodesic_margin,
+                reward.geodesic_margin_weight,
+                reward.geodesic_resolution,
+            )?)),
         })
     }
 

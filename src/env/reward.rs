@@ -53,6 +53,13 @@ pub struct RewardConfig {
     pub progress_metric: ProgressMetric,
     /// Cell size of the geodesic grid, m. Default 0.1.
     pub geodesic_resolution: f64,
+    /// Geodesic progress only: clearance beyond the robot's radius, m, below which path length
+    /// costs `geodesic_margin_weight` times its length, so the paid way around an obstacle keeps
+    /// this much room instead of grazing it. Default 0 (shortest paths graze obstacles).
+    pub geodesic_margin: f64,
+    /// Geodesic progress only: how many times path length within `geodesic_margin` of an
+    /// obstacle counts. Default 3.
+    pub geodesic_margin_weight: f64,
 }
 
 /// How the progress term measures distance to the goal.
@@ -81,6 +88,8 @@ impl Default for RewardConfig {
             goal_tolerance: 0.2,
             progress_metric: ProgressMetric::Euclidean,
             geodesic_resolution: 0.1,
+            geodesic_margin: 0.0,
+            geodesic_margin_weight: 3.0,
         }
     }
 }
@@ -101,7 +110,9 @@ impl Validate for RewardConfig {
         }
         config::in_range("reward.progress_gamma", self.progress_gamma, 0.0, 1.0)?;
         config::in_range("reward.goal_tolerance", self.goal_tolerance, 1e-3, 100.0)?;
-        config::in_range("reward.geodesic_resolution", self.geodesic_resolution, 0.01, 10.0)
+        config::in_range("reward.geodesic_resolution", self.geodesic_resolution, 0.01, 10.0)?;
+        config::in_range("reward.geodesic_margin", self.geodesic_margin, 0.0, 10.0)?;
+        config::in_range("reward.geodesic_margin_weight", self.geodesic_margin_weight, 1.0, 100.0)
     }
 }
 
