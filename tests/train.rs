@@ -187,9 +187,9 @@ eval_scenarios = 50
 
 #[test]
 fn shipped_policies_load_and_drive() {
-    // Both policies under checkpoints/ must stay loadable by this build and keep driving.
-    for file in ["policy.bin", "best.bin"] {
-        shipped_policy_drives(&Path::new("checkpoints/ddpg-fe").join(file));
+    // Every policy under checkpoints/ must stay loadable by this build and keep driving.
+    for file in ["ddpg-fe/policy.bin", "ddpg-fe/best.bin", "ddpg-fe-geodesic/best.bin"] {
+        shipped_policy_drives(&Path::new("checkpoints").join(file));
     }
 }
 
@@ -204,8 +204,8 @@ fn shipped_policy_drives(path: &Path) {
     })
     .unwrap();
     let (success, collision, _) = outcome_rates(&rollouts);
-    // Measured 86.5% (policy.bin) and 89% (best.bin) success with at most 2% collisions on 200
-    // such scenarios (README); 40 scenarios leave room for sampling noise but not for a broken
-    // policy.
+    // Measured 86.5% (ddpg-fe/policy.bin), 89% (ddpg-fe/best.bin) and 91% (ddpg-fe-geodesic,
+    // 60 s episodes) success with at most 4% collisions on 200 such scenarios (README); 40
+    // scenarios leave room for sampling noise but not for a broken policy.
     assert!(success >= 0.7 && collision <= 0.1, "{}: success {success}, collision {collision}", path.display());
 }
