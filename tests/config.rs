@@ -15,13 +15,15 @@ fn load_text(text: &str) -> String {
 }
 
 #[test]
-fn shipped_config_loads_and_resolves_maps() {
-    let path = Path::new("configs/ddpg.toml");
-    let cfg = ExperimentConfig::load(path).unwrap();
-    assert_eq!(cfg.lidar.beams, 7);
-    let maps = cfg.train_map_paths(path);
-    assert_eq!(maps, vec![Path::new("configs/maps/fe.toml").to_path_buf()]);
-    assert!(prm_ddpg::maps::load_map(&maps[0]).is_ok());
+fn shipped_configs_load_and_resolve_maps() {
+    for file in ["configs/ddpg.toml", "configs/ddpg-euclidean.toml"] {
+        let path = Path::new(file);
+        let cfg = ExperimentConfig::load(path).unwrap();
+        assert_eq!(cfg.lidar.beams, 7);
+        let maps = cfg.train_map_paths(path);
+        assert_eq!(maps, vec![Path::new("configs/maps/fe.toml").to_path_buf()]);
+        assert!(prm_ddpg::maps::load_map(&maps[0]).is_ok());
+    }
     // Every key is optional: an empty file is the defaults.
     assert_eq!(load_text(""), "");
 }
