@@ -204,8 +204,9 @@ fn shipped_policy_drives(path: &Path) {
     })
     .unwrap();
     let (success, collision, _) = outcome_rates(&rollouts);
-    // Measured 86.5% (ddpg-fe/policy.bin), 89% (ddpg-fe/best.bin) and 91% (ddpg-fe-geodesic,
-    // 60 s episodes) success with at most 4% collisions on 200 such scenarios (README); 40
-    // scenarios leave room for sampling noise but not for a broken policy.
+    // score_policy measured 86.5% (ddpg-fe/policy.bin), 89% (ddpg-fe/best.bin) and 91%
+    // (ddpg-fe-geodesic, 60 s episodes) success with at most 4% collisions on 200 scenarios of
+    // this kind (README, seed 2024); these 40, from another stream, leave room for sampling
+    // noise but not for a broken policy.
     assert!(success >= 0.7 && collision <= 0.1, "{}: success {success}, collision {collision}", path.display());
 }

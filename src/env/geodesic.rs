@@ -21,7 +21,7 @@ use crate::geometry::{Point, Real};
 use crate::planning::astar::OccupancyGrid;
 use crate::world::World;
 
-/// The free cells of a world for a disc robot and what a step into each one costs: its length,
+/// The free cells of a world for a disc robot and what a step from each one costs: its length,
 /// times `near_weight` where the cell lies within the margin of an obstacle.
 #[derive(Debug, Clone)]
 pub struct CostGrid {
@@ -41,7 +41,8 @@ impl CostGrid {
         Ok(Self { free, near, near_weight: near_weight as f32 })
     }
 
-    /// Cost factor of a step into the free cell `(i, j)`.
+    /// Cost factor of a step that leaves the free cell `(i, j)` toward the goal (Dijkstra runs
+    /// outward from the goal, so this is the cell it reaches).
     fn weight(&self, i: i64, j: i64) -> f32 {
         match &self.near {
             Some(near) if !near.is_free(i, j) => self.near_weight,
@@ -57,7 +58,8 @@ impl From<OccupancyGrid> for CostGrid {
     }
 }
 
-/// Distances from every free cell to one goal, metres (infinite where unreachable).
+/// Distances from every free cell to one goal, metres (infinite where unreachable); with a
+/// [`CostGrid`] margin, metres weighted by their cost factor.
 #[derive(Debug, Clone)]
 pub struct DistanceField {
     nx: usize,
@@ -125,8 +127,9 @@ impl DistanceField {
         Self { nx, ny, resolution: res, dist }
     }
 
-    /// Distance from `p` to the goal along free space, bilinearly interpolated between cell
-    /// centres; `None` where `p` is not connected to the goal.
+    /// Distance from `p` to the goal along free space (cost-weighted where there is a margin),
+    /// bilinearly interpolated between cell centres; `None` where `p` is not connected to the
+    /// goal.
     pub fn distance(&self, p: &Point) -> Option<Real> {
         let fx = (p.x / self.resolution - 0.5).clamp(0.0, (self.nx - 1) as Real);
         let fy = (p.y / self.resolution - 0.5).clamp(0.0, (self.ny - 1) as Real);
@@ -184,12 +187,19 @@ mod tests {
         assert!(f.distance(&Point::new(2.0, 4.0)).unwrap() < behind);
 
         // With a 0.5 m margin at three times the cost, the cheapest way keeps 0.5 m more room:
-        // it passes (3.3, 8.7) and (5.7, 8.7) instead of grazing the wall's top.
+        // tangent to arcs of radius 0.7 round the wall's top corners, then 1 m across the top.
         let costs = CostGrid::new(&world, 0.2, 0.5, 3.0, 0.1).unwrap();
         let g = DistanceField::new(&costs, &goal);
         let roomy = g.distance(&Point::new(2.0, 2.0)).unwrap();
-        let wide = 2.0 * (1.3f64.powi(2) + 6.7f64.powi(2)).sqrt() + 2.4;
+        let (r, d) = (0.7f64, 40f64.sqrt()); // corner (4, 8) is sqrt(40) m from (2, 2)
+        let tangent = (d * d - r * r).sqrt();
+        // The arc runs from the tangent point (at the direction to (2, 2), turned back by
+        // acos(r / d)) up to the corner's top at 90 degrees.
+        let to_start = 2.0 * std::f64::consts::PI + (-6f64).atan2(-2.0);
+        let arc = r * (to_start - (r / d).acos() - std::f64::consts::FRAC_PI_2);
+        let wide = 2.0 * (tangent + arc) + 1.0;
         assert!(roomy > wide - 0.1 && roomy < wide * 1.08 + 0.1, "{roomy} vs {wide}");
+        assert!(roomy > behind + 0.5, "the margin must cost something: {roomy} vs {behind}");
         // Far from every obstacle the margin changes nothing.
         let open = g.distance(&Point::new(6.0, 2.0)).unwrap();
         assert!((open - near).abs() < 1e-9, "{open} vs {near}");

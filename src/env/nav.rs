@@ -322,6 +322,23 @@ mod tests {
     }
 
     #[test]
+    fn a_geodesic_margin_pays_for_leaving_it() {
+        let wall = Obstacle::Rect { min: [4.0, 0.0], max: [5.0, 8.0] };
+        let world = World::new("w", 10.0, 10.0, vec![wall]).unwrap();
+        let geo = RewardConfig { progress_metric: ProgressMetric::Geodesic, ..RewardConfig::default() };
+        let roomy = RewardConfig { geodesic_margin: 0.5, ..geo.clone() };
+        let (mut g, mut m) = (env_with(world.clone(), geo), env_with(world, roomy));
+        // 0.15 m from the wall (inside the margin), facing away from it; the goal is behind it.
+        for env in [&mut g, &mut m] {
+            env.reset(Pose::new(3.65, 2.0, std::f64::consts::PI), Point::new(7.0, 2.0));
+        }
+        let (rg, rm) = (g.step([1.0, 0.0]).reward, m.step([1.0, 0.0]).reward);
+        // Without the margin, stepping away from the wall is no progress; with it, the step
+        // leaves path length that costs three times over.
+        assert!(rm > rg + 0.5, "with margin {rm} vs without {rg}");
+    }
+
+    #[test]
     fn observation_layout_and_scaling() {
         let mut e = env(World::new("open", 10.0, 10.0, vec![]).unwrap());
         e.reset(Pose::new(5.0, 5.0, 0.0), Point::new(5.0, 7.5));

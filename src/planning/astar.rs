@@ -110,7 +110,7 @@ impl OccupancyGrid {
         let ny = (world.height() / resolution).ceil().max(1.0);
         if nx * ny > MAX_GRID_CELLS as Real || (nx * ny).is_nan() {
             return Err(Error::Usage(format!(
-                "a {} m x {} m map at {resolution} m per cell needs {:.0} cells, more than {MAX_GRID_CELLS}: raise planner.astar.resolution",
+                "a {} m x {} m map at {resolution} m per cell needs {:.0} cells, more than {MAX_GRID_CELLS}: raise the cell size (planner.astar.resolution for A*, reward.geodesic_resolution for geodesic progress)",
                 world.width(),
                 world.height(),
                 nx * ny
