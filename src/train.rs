@@ -896,9 +896,13 @@ impl Logs {
         )
     }
 
+    /// Writes out and syncs every log. Called before each checkpoint, so that the rows a
+    /// checkpoint counts on are on disk before it is, even across a power loss (a resume
+    /// drops rows beyond the checkpoint, but cannot bring back missing ones).
     fn flush(&mut self) -> Result<()> {
         for log in [&mut self.episodes, &mut self.train, &mut self.eval] {
             log.1.flush().map_err(|e| Error::io(&log.0, "cannot write log", e))?;
+            log.1.get_ref().sync_data().map_err(|e| Error::io(&log.0, "cannot sync log", e))?;
         }
         Ok(())
     }
