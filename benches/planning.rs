@@ -9,8 +9,8 @@ use std::path::Path;
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use prm_ddpg::maps::load_map;
 use prm_ddpg::planning::{AstarConfig, GridAstar, Prm, PrmConfig, ReferenceConfig, RrtConfig, reference_path, rrt};
+use prm_ddpg::sim::maps::load_map;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 

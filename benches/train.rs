@@ -9,9 +9,9 @@ use std::time::Duration;
 use criterion::{Criterion, criterion_group, criterion_main};
 use prm_ddpg::config::ExperimentConfig;
 use prm_ddpg::env::{EpisodeSummary, StepResult, VecEnv};
-use prm_ddpg::lidar::Lidar;
-use prm_ddpg::maps::load_map;
-use prm_ddpg::robot::DiffDrive;
+use prm_ddpg::sim::lidar::Lidar;
+use prm_ddpg::sim::maps::load_map;
+use prm_ddpg::sim::robot::DiffDrive;
 use prm_ddpg::train::{RunOptions, train};
 
 /// The allocator of the `prm-ddpg` binary (see `src/main.rs`), so the numbers match its runs.

@@ -4,14 +4,14 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use prm_ddpg::geometry::Point;
-use prm_ddpg::lidar::{Lidar, LidarConfig};
-use prm_ddpg::maps::load_map;
-use prm_ddpg::robot::Pose;
+use prm_ddpg::sim::geometry::Point;
+use prm_ddpg::sim::lidar::{Lidar, LidarConfig};
+use prm_ddpg::sim::maps::load_map;
+use prm_ddpg::sim::robot::Pose;
 use rand::{Rng, SeedableRng};
 
 /// Free poses spread over the map, so the scan cost is averaged over typical positions.
-fn free_poses(world: &prm_ddpg::world::World, n: usize, seed: u64) -> Vec<Pose> {
+fn free_poses(world: &prm_ddpg::sim::world::World, n: usize, seed: u64) -> Vec<Pose> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut out = Vec::with_capacity(n);
     while out.len() < n {

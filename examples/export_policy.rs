@@ -7,7 +7,8 @@
 
 use std::path::Path;
 
-use prm_ddpg::train::{EvalPoint, FINAL_EVAL_FILE, load_policy, write_policy};
+use prm_ddpg::experiment::{EvalPoint, load_policy, write_policy};
+use prm_ddpg::run_dir::FINAL_EVAL_FILE;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();

@@ -13,8 +13,8 @@ use std::path::Path;
 use std::sync::Arc;
 
 use prm_ddpg::env::{Outcome, outcome_rates, rollout_scenarios};
-use prm_ddpg::maps::load_map;
-use prm_ddpg::train::{load_policy, make_env};
+use prm_ddpg::experiment::{load_policy, make_env};
+use prm_ddpg::sim::maps::load_map;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     prm_ddpg::cli::default_sigpipe();

@@ -84,6 +84,10 @@ pub enum Error {
     /// A numerical fault (NaN or infinity) stopped a computation.
     #[error("numerical fault: {0}")]
     Numerical(String),
+    /// A fault inside prm-ddpg itself, not in any input (a value that cannot be encoded, an
+    /// invariant that does not hold). The message says what; please report it.
+    #[error("internal error (please report it): {0}")]
+    Internal(String),
 }
 
 impl Error {
@@ -97,32 +101,13 @@ impl Error {
         Error::Parse { path: path.to_path_buf(), message: message.into() }
     }
 
+    /// A fault of prm-ddpg itself.
+    pub fn internal(message: impl Into<String>) -> Self {
+        Error::Internal(message.into())
+    }
+
     /// A checkpoint problem in `path`.
     pub fn checkpoint(path: &Path, message: impl Into<String>) -> Self {
         Error::Checkpoint { path: path.to_path_buf(), message: message.into() }
     }
-}
-
-/// Reads a whole text file, naming it in the error.
-pub fn read_text(path: &Path) -> Result<String> {
-    std::fs::read_to_string(path).map_err(|e| Error::io(path, "cannot read", e))
-}
-
-/// Reads a text file of at most `limit` bytes, naming it in the error. Reads no more than
-/// `limit + 1` bytes, so a huge file (or a device such as `/dev/zero`) is refused without
-/// being loaded; `what` names the kind of file in the message (`map file`, ...).
-pub fn read_text_limited(path: &Path, limit: u64, what: &str) -> Result<String> {
-    use std::io::Read;
-    let file = std::fs::File::open(path).map_err(|e| Error::io(path, "cannot read", e))?;
-    let mut bytes = Vec::new();
-    file.take(limit.saturating_add(1)).read_to_end(&mut bytes).map_err(|e| Error::io(path, "cannot read", e))?;
-    if bytes.len() as u64 > limit {
-        return Err(Error::parse(path, format!("the file is larger than {limit} bytes, the limit for a {what}")));
-    }
-    String::from_utf8(bytes).map_err(|e| {
-        Error::parse(
-            path,
-            format!("the file is not UTF-8 text (invalid byte at offset {})", e.utf8_error().valid_up_to()),
-        )
-    })
 }

@@ -4,27 +4,36 @@
 //! roadmap plans global waypoints on a known map, and a DDPG agent trained here drives a
 //! differential-drive robot with a 2D lidar from waypoint to waypoint.
 //!
-//! Data flows one way: [`config`] -> [`world`] + [`robot`] + [`lidar`] -> environment ->
-//! agent; planners read the world and return paths; evaluation composes them and hands data to
-//! the plots.
+//! The modules form layers, and every import points down (`tests/architecture.rs` checks it;
+//! `docs/architecture.md` describes each layer):
+//!
+//! | layer | modules |
+//! |---|---|
+//! | command line | [`cli`] |
+//! | the two jobs | [`train`], [`eval`] |
+//! | what both jobs share | [`experiment`] |
+//! | the experiment file | [`config`] |
+//! | controllers, learning, the RL environment | [`drive`], [`rl`], [`env`] |
+//! | global planners; drawing | [`planning`], [`plot`] |
+//! | the simulated world | [`sim`] |
+//! | leaves | [`validate`], [`io`], [`error`], [`rng`], [`stats`], [`run_dir`] |
 
 pub mod cli;
 pub mod config;
-pub mod curves;
+pub mod drive;
 pub mod env;
 pub mod error;
-pub mod escape;
 pub mod eval;
-pub mod geometry;
-pub mod lidar;
-pub mod maps;
-pub mod nav;
+pub mod experiment;
+pub mod io;
 pub mod planning;
 pub mod plot;
 pub mod rl;
 pub mod rng;
-pub mod robot;
+pub mod run_dir;
+pub mod sim;
+pub mod stats;
 pub mod train;
-pub mod world;
+pub mod validate;
 
 pub use error::{Error, Result};

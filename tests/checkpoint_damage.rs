@@ -7,8 +7,9 @@ use std::path::{Path, PathBuf};
 
 use prm_ddpg::Error;
 use prm_ddpg::config::ExperimentConfig;
-use prm_ddpg::rl::checkpoint::Bundle;
-use prm_ddpg::train::{RunOptions, load_policy, train};
+use prm_ddpg::experiment::load_policy;
+use prm_ddpg::io::Bundle;
+use prm_ddpg::train::{RunOptions, train};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, FileFailurePersistence, RngAlgorithm, TestRng, TestRunner};
 

@@ -92,14 +92,14 @@ fn ros_map_loads_where_the_pixels_say() {
     std::fs::write(d.join("m.pgm"), pgm(8, 4, &px)).unwrap();
     let yaml = "image: m.pgm\nresolution: 0.5\norigin: [-1.0, -2.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\nstart: [2.0, 1.0]\n";
     let p = write(d, "m.yaml", yaml);
-    let m = prm_ddpg::maps::load_map(Path::new(&p)).unwrap();
+    let m = prm_ddpg::sim::maps::load_map(Path::new(&p)).unwrap();
     assert_eq!((m.world.width(), m.world.height()), (4.0, 2.0));
-    use prm_ddpg::world::Obstacle;
+    use prm_ddpg::sim::world::Obstacle;
     assert_eq!(
         m.world.obstacles(),
         &[Obstacle::Rect { min: [3.5, 0.0], max: [4.0, 0.5] }, Obstacle::Rect { min: [0.0, 1.5], max: [1.0, 2.0] }]
     );
-    use prm_ddpg::geometry::Point;
+    use prm_ddpg::sim::geometry::Point;
     assert!(m.world.obstacle_at(&Point::new(0.25, 1.75)).is_some());
     assert!(m.world.obstacle_at(&Point::new(3.75, 0.25)).is_some());
     assert!(m.world.obstacle_at(&Point::new(2.0, 1.0)).is_none());

@@ -22,7 +22,7 @@ fn shipped_configs_load_and_resolve_maps() {
         assert_eq!(cfg.lidar.beams, 7);
         let maps = cfg.train_map_paths(path);
         assert_eq!(maps, vec![Path::new("configs/maps/fe.toml").to_path_buf()]);
-        assert!(prm_ddpg::maps::load_map(&maps[0]).is_ok());
+        assert!(prm_ddpg::sim::maps::load_map(&maps[0]).is_ok());
     }
     // Every key is optional: an empty file is the defaults.
     assert_eq!(load_text(""), "");

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 mod common;
 
-use prm_ddpg::rl::checkpoint::Bundle;
+use prm_ddpg::io::Bundle;
 
 /// The experiment: 2,000 steps of 4 environments, a checkpoint every 40 steps.
 const EXPERIMENT: &str = r#"
@@ -95,7 +95,7 @@ fn assert_loadable(out: &Path) {
         let path = out.join(file);
         if path.exists() {
             Bundle::read(&path).unwrap_or_else(|e| panic!("{file} after a kill: {e}"));
-            prm_ddpg::train::load_policy(&path).unwrap_or_else(|e| panic!("{file} after a kill: {e}"));
+            prm_ddpg::experiment::load_policy(&path).unwrap_or_else(|e| panic!("{file} after a kill: {e}"));
         }
     }
 }

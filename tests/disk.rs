@@ -14,7 +14,7 @@ use std::process::Command;
 mod common;
 
 use common::{fails_with, succeeds, write};
-use prm_ddpg::rl::checkpoint::Bundle;
+use prm_ddpg::io::Bundle;
 
 /// 80 steps, a checkpoint every 40, no periodic evaluation (so the first write of a resumed
 /// run that needs room is the next checkpoint).
@@ -139,7 +139,7 @@ fn a_full_or_read_only_filesystem_fails_and_keeps_the_checkpoint() {
         let after: PathBuf = out.join(format!("after-{case}.bin"));
         assert_eq!(std::fs::read(&after).unwrap(), before, "{case}: the checkpoint changed");
         Bundle::read(&after).unwrap();
-        prm_ddpg::train::load_policy(&after).unwrap();
+        prm_ddpg::experiment::load_policy(&after).unwrap();
     }
     // The failed checkpoint write says so and removed its partial temporary file.
     let full = read("full.err");

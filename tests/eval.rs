@@ -172,7 +172,7 @@ fn refusals_name_what_to_fix() {
     );
     // A policy of another network shape: its config says 9 beams, its weights have 7.
     let shipped = std::path::Path::new(SHIPPED).join("policy.bin");
-    let mut bundle = prm_ddpg::rl::checkpoint::Bundle::read(&shipped).unwrap();
+    let mut bundle = prm_ddpg::io::Bundle::read(&shipped).unwrap();
     let config = String::from_utf8(bundle.get("train.config").unwrap().to_vec()).unwrap();
     assert!(config.contains("beams = 7"));
     bundle.insert("train.config", config.replace("beams = 7", "beams = 9").into_bytes());

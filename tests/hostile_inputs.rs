@@ -14,9 +14,9 @@ use std::time::{Duration, Instant};
 
 use prm_ddpg::config::ExperimentConfig;
 use prm_ddpg::env::rollout_scenarios;
-use prm_ddpg::geometry::Point;
-use prm_ddpg::maps::{Map, load_map, parse_toml_map};
-use prm_ddpg::world::{MAX_MAP_SIDE, MAX_OBSTACLES, Obstacle, World};
+use prm_ddpg::sim::geometry::Point;
+use prm_ddpg::sim::maps::{Map, load_map, parse_toml_map};
+use prm_ddpg::sim::world::{MAX_MAP_SIDE, MAX_OBSTACLES, Obstacle, World};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, FileFailurePersistence, RngAlgorithm, TestRng, TestRunner};
 use rand::SeedableRng;
@@ -198,7 +198,7 @@ fn experiment_files_give_an_error_or_a_valid_config() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("exp.toml");
     let shipped = std::fs::read_to_string("configs/ddpg.toml").unwrap();
-    let fe = Arc::new(prm_ddpg::maps::load_map(Path::new("fe")).unwrap().world);
+    let fe = Arc::new(prm_ddpg::sim::maps::load_map(Path::new("fe")).unwrap().world);
     let input = prop_oneof![
         1 => proptest::collection::vec(any::<u8>(), 0..400),
         4 => edits(false).prop_map(move |e| apply(&shipped, &e)),
@@ -217,7 +217,7 @@ fn experiment_files_give_an_error_or_a_valid_config() {
             let scenario = timed("sample", || cfg.scenario.sample(&fe, cfg.robot.radius, &mut rng))?;
             // And the environment it configures steps (20 steps of a fixed action).
             if let Ok(s) = scenario {
-                let env = prm_ddpg::train::make_env(&cfg, Arc::clone(&fe));
+                let env = prm_ddpg::experiment::make_env(&cfg, Arc::clone(&fe));
                 prop_assert!(env.is_ok(), "{:?}", env.err());
                 let env = env.unwrap();
                 let r = timed("rollout", || rollout_scenarios(&env, &[s], 20, false, |_, n| Ok(vec![0.5; 2 * n])))?;
@@ -438,26 +438,26 @@ fn limits_are_enforced_promptly_and_named() {
         assert!(err(load_map(&yaml)).contains("resolution"), "{res}");
     }
     // Files over the size limits, and a device that never ends.
-    let big = vec![b'#'; prm_ddpg::maps::MAX_MAP_FILE_BYTES as usize + 1];
+    let big = vec![b'#'; prm_ddpg::sim::maps::MAX_MAP_FILE_BYTES as usize + 1];
     let e = err(load_map(&write(d, "big.toml", &big)));
-    assert!(e.contains("big.toml") && e.contains(&prm_ddpg::maps::MAX_MAP_FILE_BYTES.to_string()), "{e}");
-    let e = err(load_map(&write(d, "big.yaml", &big[..prm_ddpg::maps::MAX_ROS_YAML_BYTES as usize + 1])));
-    assert!(e.contains(&prm_ddpg::maps::MAX_ROS_YAML_BYTES.to_string()), "{e}");
+    assert!(e.contains("big.toml") && e.contains(&prm_ddpg::sim::maps::MAX_MAP_FILE_BYTES.to_string()), "{e}");
+    let e = err(load_map(&write(d, "big.yaml", &big[..prm_ddpg::sim::maps::MAX_ROS_YAML_BYTES as usize + 1])));
+    assert!(e.contains(&prm_ddpg::sim::maps::MAX_ROS_YAML_BYTES.to_string()), "{e}");
     let e = err(ExperimentConfig::load(&write(
         d,
         "big-exp.toml",
-        &big[..prm_ddpg::config::MAX_CONFIG_FILE_BYTES as usize + 1],
+        &big[..prm_ddpg::io::MAX_CONFIG_FILE_BYTES as usize + 1],
     )));
-    assert!(e.contains(&prm_ddpg::config::MAX_CONFIG_FILE_BYTES.to_string()), "{e}");
+    assert!(e.contains(&prm_ddpg::io::MAX_CONFIG_FILE_BYTES.to_string()), "{e}");
     #[cfg(unix)]
     for name in ["zero.toml", "zero.yaml"] {
         std::os::unix::fs::symlink("/dev/zero", d.join(name)).unwrap();
         assert!(err(load_map(&d.join(name))).contains("larger than"), "{name}");
     }
     // Deep nesting at the size limits: the parsers' recursion limits and the YAML size bound.
-    let deep = format!("width = {}\nheight = 1\n", "[".repeat(prm_ddpg::config::MAX_CONFIG_FILE_BYTES as usize - 100));
+    let deep = format!("width = {}\nheight = 1\n", "[".repeat(prm_ddpg::io::MAX_CONFIG_FILE_BYTES as usize - 100));
     assert!(err(ExperimentConfig::load(&write(d, "deep.toml", deep.as_bytes()))).contains("deep.toml"));
-    let deep = format!("image: {}", "[".repeat(prm_ddpg::maps::MAX_ROS_YAML_BYTES as usize - 10));
+    let deep = format!("image: {}", "[".repeat(prm_ddpg::sim::maps::MAX_ROS_YAML_BYTES as usize - 10));
     assert!(err(load_map(&write(d, "deep.yaml", deep.as_bytes()))).contains("deep.yaml"));
     // Not UTF-8.
     assert!(err(load_map(&write(d, "latin1.toml", b"name = \"caf\xe9\"\nwidth = 1\nheight = 1\n"))).contains("UTF-8"));

@@ -5,11 +5,12 @@
 use std::path::Path as FsPath;
 use std::time::{Duration, Instant};
 
-use prm_ddpg::geometry::{Point, Real};
-use prm_ddpg::maps::{Map, load_map};
+use prm_ddpg::drive::{DriveLimits, DriveOutcome, PursuitConfig, pursue};
 use prm_ddpg::planning::*;
-use prm_ddpg::robot::{DiffDrive, Pose, RobotConfig};
-use prm_ddpg::world::{Obstacle, World};
+use prm_ddpg::sim::geometry::{Point, Real};
+use prm_ddpg::sim::maps::{Map, load_map};
+use prm_ddpg::sim::robot::{DiffDrive, Pose, RobotConfig};
+use prm_ddpg::sim::world::{Obstacle, World};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -410,7 +411,7 @@ fn robot() -> DiffDrive {
 fn pursuit_drives_a_straight_path_to_the_goal() {
     let w = open_world();
     let path = Path::new(pts(&[(1.0, 5.0), (9.0, 5.0)]));
-    let d = pursue(&w, &robot(), &path, path.start_pose().unwrap(), &PursuitConfig::default());
+    let d = pursue(&w, &robot(), &path, path.start_pose().unwrap(), &PursuitConfig::default(), &DriveLimits::default());
     assert_eq!(d.outcome, DriveOutcome::Arrived);
     // It stops at the goal tolerance: 8 m - 0.2 m at 0.3 m/s, within one step.
     assert!((d.length - 7.8).abs() <= 0.03 + 1e-9, "{}", d.length);
@@ -425,7 +426,7 @@ fn pursuit_drives_an_l_past_an_obstacle_without_collision() {
     // An obstacle fills the inside of the L, 1.2 m from both legs.
     let w = World::new("l", 10.0, 10.0, vec![Obstacle::Rect { min: [0.0, 2.2], max: [6.8, 10.0] }]).unwrap();
     let path = Path::new(pts(&[(1.0, 1.0), (8.0, 1.0), (8.0, 9.0)]));
-    let d = pursue(&w, &robot(), &path, path.start_pose().unwrap(), &PursuitConfig::default());
+    let d = pursue(&w, &robot(), &path, path.start_pose().unwrap(), &PursuitConfig::default(), &DriveLimits::default());
     assert_eq!(d.outcome, DriveOutcome::Arrived, "ended at {:?}", d.trajectory.last());
     assert!(!d.collided());
     let driven = d.path();
@@ -442,24 +443,30 @@ fn pursuit_reports_collision_and_time_out() {
     // A path straight through a wall: the robot stops at the first colliding step.
     let w = World::new("wall", 10.0, 10.0, vec![Obstacle::Rect { min: [4.0, 0.0], max: [5.0, 10.0] }]).unwrap();
     let path = Path::new(pts(&[(1.0, 5.0), (9.0, 5.0)]));
-    let d = pursue(&w, &robot(), &path, path.start_pose().unwrap(), &PursuitConfig::default());
+    let d = pursue(&w, &robot(), &path, path.start_pose().unwrap(), &PursuitConfig::default(), &DriveLimits::default());
     assert_eq!(d.outcome, DriveOutcome::Collided);
     let last = d.trajectory.last().unwrap();
     assert!(last.x > 3.7 && last.x < 3.9, "{last:?}");
     // Too little time.
-    let short = PursuitConfig { time_limit_s: 5.0, ..PursuitConfig::default() };
-    let d = pursue(&open_world(), &robot(), &path, path.start_pose().unwrap(), &short);
+    let short = DriveLimits { time_limit_s: 5.0, ..DriveLimits::default() };
+    let d = pursue(&open_world(), &robot(), &path, path.start_pose().unwrap(), &PursuitConfig::default(), &short);
     assert_eq!(d.outcome, DriveOutcome::TimedOut);
     assert!((d.time_s - 5.0).abs() < 1e-9);
     // Starting backwards: it turns round and still arrives.
-    let d =
-        pursue(&open_world(), &robot(), &path, Pose::new(1.0, 5.0, std::f64::consts::PI), &PursuitConfig::default());
+    let d = pursue(
+        &open_world(),
+        &robot(),
+        &path,
+        Pose::new(1.0, 5.0, std::f64::consts::PI),
+        &PursuitConfig::default(),
+        &DriveLimits::default(),
+    );
     assert_eq!(d.outcome, DriveOutcome::Arrived);
 }
 
 #[test]
 fn planner_config_rejects_bad_values() {
-    use prm_ddpg::config::Validate;
+    use prm_ddpg::validate::Validate;
     assert!(PlannerConfig::default().validate().is_ok());
     let mut c = PlannerConfig::default();
     c.astar.connectivity = 6;
@@ -470,9 +477,9 @@ fn planner_config_rejects_bad_values() {
     let mut c = PlannerConfig::default();
     c.reference.sides = 30;
     assert!(c.validate().is_err());
-    let toml = "[prm]\nnodes = 50\n[pursuit]\nlookahead = 1.0\n";
+    let toml = "[prm]\nnodes = 50\n";
     let c: PlannerConfig = toml::from_str(toml).unwrap();
-    assert_eq!((c.prm.nodes, c.prm.connection_distance, c.pursuit.lookahead), (50, 3.0, 1.0));
+    assert_eq!((c.prm.nodes, c.prm.connection_distance), (50, 3.0));
     assert!(toml::from_str::<PlannerConfig>("[prm]\nnodez = 50\n").is_err());
 }
 

@@ -5,9 +5,10 @@ use std::sync::Arc;
 
 use prm_ddpg::config::ExperimentConfig;
 use prm_ddpg::env::{outcome_rates, rollout_scenarios};
-use prm_ddpg::rl::checkpoint::Bundle;
+use prm_ddpg::experiment::{eval_scenarios, load_train_worlds, make_env};
+use prm_ddpg::io::Bundle;
 use prm_ddpg::rl::ddpg::Agent;
-use prm_ddpg::train::{RunOptions, eval_scenarios, load_train_worlds, make_env, train};
+use prm_ddpg::train::{RunOptions, train};
 use rand::{Rng, SeedableRng};
 
 mod common;
@@ -179,8 +180,9 @@ eval_scenarios = 50
     // The trained policy, reloaded from its checkpoint, gives the same number.
     let bundle = Bundle::read(&out.join("checkpoint.bin")).unwrap();
     let agent = Agent::load_parts(11, &cfg.agent, &bundle, &out).unwrap();
-    let reloaded =
-        prm_ddpg::train::evaluate(&agent, &cfg, &worlds, &eval_scenarios(&cfg, &worlds).unwrap(), 0).unwrap().success;
+    let reloaded = prm_ddpg::experiment::evaluate(&agent, &cfg, &worlds, &eval_scenarios(&cfg, &worlds).unwrap(), 0)
+        .unwrap()
+        .success;
     assert_eq!(reloaded, trained);
     assert!(trained >= 0.6 && trained >= random + 0.4, "trained {trained} vs random {random}");
 }
@@ -194,9 +196,9 @@ fn shipped_policies_load_and_drive() {
 }
 
 fn shipped_policy_drives(path: &Path) {
-    let (agent, cfg) = prm_ddpg::train::load_policy(path).unwrap();
+    let (agent, cfg) = prm_ddpg::experiment::load_policy(path).unwrap();
     assert_eq!(cfg.lidar.beams, 7);
-    let world = Arc::new(prm_ddpg::maps::load_map(Path::new("fe")).unwrap().world);
+    let world = Arc::new(prm_ddpg::sim::maps::load_map(Path::new("fe")).unwrap().world);
     let mut rng = prm_ddpg::rng::stream(99, "shipped-policy-test", 0);
     let scenarios = cfg.scenario.sample_many(&world, cfg.robot.radius, 40, &mut rng).unwrap();
     let rollouts = rollout_scenarios(&make_env(&cfg, world).unwrap(), &scenarios, cfg.env.max_steps, false, |o, n| {

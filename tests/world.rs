@@ -2,11 +2,11 @@
 
 use std::path::Path;
 
-use prm_ddpg::geometry::Point;
-use prm_ddpg::lidar::{Lidar, LidarConfig};
-use prm_ddpg::maps::load_map;
-use prm_ddpg::robot::Pose;
-use prm_ddpg::world::{Obstacle, World};
+use prm_ddpg::sim::geometry::Point;
+use prm_ddpg::sim::lidar::{Lidar, LidarConfig};
+use prm_ddpg::sim::maps::load_map;
+use prm_ddpg::sim::robot::Pose;
+use prm_ddpg::sim::world::{Obstacle, World};
 
 fn fe() -> World {
     load_map(Path::new("configs/maps/fe.toml")).expect("FE loads").world

@@ -6,10 +6,12 @@ use std::sync::Arc;
 
 use clap::Args;
 
-use crate::config::{ExperimentConfig, Validate};
+use crate::config::ExperimentConfig;
 use crate::error::{Error, Result};
-use crate::eval::{EvalPlan, Evaluator, Method, Outputs, resolve_policy, write_outputs};
-use crate::maps::load_map;
+use crate::eval::{EvalPlan, Evaluator, Method, Outputs, write_outputs};
+use crate::experiment::{load_policy, resolve_policy};
+use crate::sim::maps::load_map;
+use crate::validate::Validate;
 
 /// Arguments of `eval`.
 #[derive(Debug, Args)]
@@ -86,7 +88,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let (agent, mut cfg) = match &args.checkpoint {
         Some(path) => {
             let file = resolve_policy(path)?;
-            let (agent, cfg) = crate::train::load_policy(&file).map_err(|e| match e {
+            let (agent, cfg) = load_policy(&file).map_err(|e| match e {
                 Error::Checkpoint { path, message } => Error::Checkpoint {
                     path,
                     message: format!(
@@ -102,12 +104,23 @@ pub fn run(args: EvalArgs) -> Result<()> {
         None => (None, ExperimentConfig::default()),
     };
     let settings = match &args.config {
-        Some(path) => ExperimentConfig::load(path)?,
+        Some(path) => super::load_config(path)?,
         None => ExperimentConfig::default(),
     };
+    // The policy keeps its robot, lidar and observation; how it is driven and compared comes
+    // from the settings file (or the defaults).
     cfg.planner = settings.planner;
     cfg.nav = settings.nav;
-    cfg.validate().map_err(|e| Error::Usage(e.to_string()))?;
+    cfg.drive = settings.drive;
+    cfg.pursuit = settings.pursuit;
+    if let Err(e) = cfg.validate() {
+        // Name the file the offending value came from: the settings file when one was given.
+        return Err(match (&args.config, &args.checkpoint) {
+            (Some(path), _) => e.in_file(path),
+            (None, Some(ckpt)) => e.in_file(ckpt),
+            (None, None) => Error::Usage(e.to_string()),
+        });
+    }
     let map = load_map(&super::map_arg(&args.map))?;
     let known = Arc::new(map.world);
     let runs = args.runs.unwrap_or(DEFAULT_RUNS);

@@ -5,11 +5,11 @@ use std::path::PathBuf;
 use clap::Subcommand;
 
 use crate::error::{Error, Result};
-use crate::geometry::{Point, Vector};
-use crate::lidar::{Lidar, LidarConfig};
-use crate::maps::load_map;
 use crate::plot::{Layer, Scene, render};
-use crate::robot::RobotConfig;
+use crate::sim::geometry::{Point, Vector};
+use crate::sim::lidar::{Lidar, LidarConfig};
+use crate::sim::maps::load_map;
+use crate::sim::robot::RobotConfig;
 
 /// `map` subcommands.
 #[derive(Debug, Subcommand)]
@@ -98,7 +98,7 @@ fn render_map(map_arg: &str, out: &std::path::Path, pose: Option<&str>, beams: u
             )));
         }
         let config = LidarConfig { beams, ..LidarConfig::default() };
-        crate::config::Validate::validate(&config).map_err(|e| Error::Usage(format!("--beams: {e}")))?;
+        crate::validate::Validate::validate(&config).map_err(|e| Error::Usage(format!("--beams: {e}")))?;
         let lidar = Lidar::new(config);
         let ranges = lidar.scan(&map.world, &pose);
         let origin = pose.position();

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use clap::{Parser, Subcommand};
 
 use crate::error::{Error, Result};
-use crate::geometry::{Point, parse_numbers, parse_point};
-use crate::robot::Pose;
+use crate::sim::geometry::{Point, parse_numbers, parse_point};
+use crate::sim::robot::Pose;
 
 pub mod eval;
 pub mod map;
@@ -97,6 +97,15 @@ pub fn pose_arg(option: &str, text: &str) -> Result<Pose> {
             "{option} {text:?}: expected x,y,theta (metres, metres, radians), for example {option} 2,2,0.5"
         ))),
     }
+}
+
+/// Loads an experiment file and prints its warnings (keys under an old name) to stderr.
+pub fn load_config(path: &std::path::Path) -> Result<crate::config::ExperimentConfig> {
+    let (cfg, warnings) = crate::config::ExperimentConfig::load_with_warnings(path)?;
+    for w in warnings {
+        eprintln!("warning: {w}");
+    }
+    Ok(cfg)
 }
 
 /// A map argument: a built-in name (`fe`, `se`) or a path to a TOML or ROS YAML map.

@@ -7,15 +7,15 @@ use clap::Args;
 use rand::SeedableRng;
 use serde::Serialize;
 
-use crate::config::Validate;
+use crate::drive::{Drive, DriveLimits, PursuitConfig, pursue};
 use crate::error::{Error, Result};
 use crate::eval::MAX_RUNS;
-use crate::eval::report::median;
-use crate::geometry::{Point, Real};
-use crate::maps::load_map;
-use crate::planning::{Drive, PathMetrics, PlanStatus, Planned, PlannerConfig, PlannerKind, plan_once, pursue};
+use crate::planning::{PathMetrics, PlanStatus, Planned, PlannerConfig, PlannerKind, plan_once};
 use crate::plot::{Layer, Rgb, Scene, render};
-use crate::robot::{DiffDrive, Pose, RobotConfig};
+use crate::sim::geometry::{Point, Real};
+use crate::sim::maps::load_map;
+use crate::sim::robot::{DiffDrive, Pose, RobotConfig};
+use crate::stats::median;
 
 /// Arguments of `plan`.
 #[derive(Debug, Args)]
@@ -90,7 +90,7 @@ fn query_point(
     option: &str,
     text: Option<&str>,
     default: Option<Point>,
-    world: &crate::world::World,
+    world: &crate::sim::world::World,
     radius: Real,
     margin: Real,
 ) -> Result<Point> {
@@ -163,12 +163,15 @@ pub fn run(args: PlanArgs) -> Result<()> {
     }
     let map = load_map(&super::map_arg(&args.map))?;
     let world = &map.world;
-    let mut config = match &args.config {
-        Some(path) => crate::config::ExperimentConfig::load(path)?.planner,
-        None => PlannerConfig::default(),
+    let (mut config, pursuit, limits) = match &args.config {
+        Some(path) => {
+            let cfg = super::load_config(path)?;
+            (cfg.planner, cfg.pursuit, cfg.drive)
+        }
+        None => (PlannerConfig::default(), PursuitConfig::default(), DriveLimits::default()),
     };
+    // Smoothing is the only setting the command line adds; the file was validated on load.
     config.smoothing.enabled |= args.smooth;
-    config.validate().map_err(|e| Error::Usage(e.to_string()))?;
     let margin = if config.planning_radius(args.planner, args.radius) > args.radius { config.margin } else { 0.0 };
     let start = query_point("--start", args.start.as_deref(), map.start, world, args.radius, margin)?;
     let goal = query_point("--goal", args.goal.as_deref(), map.goal, world, args.radius, margin)?;
@@ -191,7 +194,7 @@ pub fn run(args: PlanArgs) -> Result<()> {
         let drive = match (&planned.plan.path, args.drive) {
             (Some(path), true) => {
                 let pose = path.start_pose().unwrap_or(Pose::new(start.x, start.y, 0.0));
-                Some(pursue(world, &robot, path, pose, &config.pursuit))
+                Some(pursue(world, &robot, path, pose, &pursuit, &limits))
             }
             _ => None,
         };

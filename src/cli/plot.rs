@@ -25,7 +25,7 @@ pub fn run(args: PlotArgs) -> Result<()> {
         None => vec![args.run.join("training.png"), args.run.join("training.svg")],
     };
     for out in outs {
-        crate::curves::draw_training(&args.run, &out)?;
+        crate::plot::curves::draw_training(&args.run, &out)?;
         println!("wrote {}", out.display());
     }
     Ok(())

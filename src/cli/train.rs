@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use crate::config::ExperimentConfig;
 use crate::error::{Error, Result};
+use crate::run_dir::{CHECKPOINT_FILE, CONFIG_FILE};
 use crate::train::{RunOptions, train};
 
 /// Arguments of `train`.
@@ -31,23 +31,19 @@ pub struct TrainArgs {
 
 /// Runs `train`.
 pub fn run(args: TrainArgs) -> Result<()> {
-    let mut cfg = ExperimentConfig::load(&args.config)?;
+    let mut cfg = super::load_config(&args.config)?;
     if let Some(seed) = args.seed {
         cfg.seed = seed;
     }
     let (out, resume) = match (&args.resume, &args.out) {
         (Some(dir), _) => {
-            if !dir.join(crate::train::CHECKPOINT_FILE).exists() {
-                let hint = if dir.join(crate::train::CONFIG_FILE).exists() {
+            if !dir.join(CHECKPOINT_FILE).exists() {
+                let hint = if dir.join(CONFIG_FILE).exists() {
                     format!("the run stopped before its first checkpoint: start it again with --out {}", dir.display())
                 } else {
                     "pass the run directory of an earlier `train`".to_string()
                 };
-                return Err(Error::Usage(format!(
-                    "--resume {}: no {} there; {hint}",
-                    dir.display(),
-                    crate::train::CHECKPOINT_FILE
-                )));
+                return Err(Error::Usage(format!("--resume {}: no {} there; {hint}", dir.display(), CHECKPOINT_FILE)));
             }
             (dir.clone(), true)
         }
@@ -86,7 +82,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         s.updates,
         s.seconds,
         s.steps as f64 / s.seconds.max(1e-9),
-        out.join(crate::train::CHECKPOINT_FILE).display()
+        out.join(CHECKPOINT_FILE).display()
     );
     Ok(())
 }

@@ -17,9 +17,9 @@ use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
 use crate::error::Result;
-use crate::geometry::{Point, Real};
 use crate::planning::astar::OccupancyGrid;
-use crate::world::World;
+use crate::sim::geometry::{Point, Real};
+use crate::sim::world::World;
 
 /// The free cells of a world for a disc robot and what a step from each one costs: its length,
 /// times `near_weight` where the cell lies within the margin of an obstacle.
@@ -166,7 +166,7 @@ impl DistanceField {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::world::{Obstacle, World};
+    use crate::sim::world::{Obstacle, World};
 
     #[test]
     fn field_goes_around_a_wall() {

@@ -12,18 +12,18 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{self, Validate};
 use crate::error::FieldError;
+use crate::validate::{self, Validate};
 
 mod geodesic;
-mod nav;
+mod nav_env;
 mod reward;
 mod rollout;
 mod scenario;
 mod vec_env;
 
 pub use geodesic::{CostGrid, DistanceField};
-pub use nav::{NavEnv, NavState, Outcome, StepResult, obs_dim};
+pub use nav_env::{NavEnv, NavState, Outcome, StepResult, obs_dim};
 pub use reward::{ProgressMetric, RewardConfig, StepFacts};
 pub use rollout::{Rollout, outcome_rates, rollout_scenarios};
 pub use scenario::{MAX_SCENARIO_TRIES, Scenario, ScenarioConfig};
@@ -48,7 +48,7 @@ impl Default for EnvConfig {
 
 impl Validate for EnvConfig {
     fn validate(&self) -> Result<(), FieldError> {
-        config::count_in_range("env.max_steps", self.max_steps, 1, 10_000_000)?;
-        config::in_range("env.distance_scale", self.distance_scale, 1e-3, 1e6)
+        validate::count_in_range("env.max_steps", self.max_steps, 1, 10_000_000)?;
+        validate::in_range("env.distance_scale", self.distance_scale, 1e-3, 1e6)
     }
 }

@@ -10,8 +10,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{self, Validate};
 use crate::error::FieldError;
+use crate::validate::{self, Validate};
 
 /// `[reward]`: weights of every term.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -106,13 +106,13 @@ impl Validate for RewardConfig {
             ("reward.step_penalty", self.step_penalty),
             ("reward.idle_penalty", self.idle_penalty),
         ] {
-            config::in_range(key, v, -1e6, 1e6)?;
+            validate::in_range(key, v, -1e6, 1e6)?;
         }
-        config::in_range("reward.progress_gamma", self.progress_gamma, 0.0, 1.0)?;
-        config::in_range("reward.goal_tolerance", self.goal_tolerance, 1e-3, 100.0)?;
-        config::in_range("reward.geodesic_resolution", self.geodesic_resolution, 0.01, 10.0)?;
-        config::in_range("reward.geodesic_margin", self.geodesic_margin, 0.0, 10.0)?;
-        config::in_range("reward.geodesic_margin_weight", self.geodesic_margin_weight, 1.0, 100.0)
+        validate::in_range("reward.progress_gamma", self.progress_gamma, 0.0, 1.0)?;
+        validate::in_range("reward.goal_tolerance", self.goal_tolerance, 1e-3, 100.0)?;
+        validate::in_range("reward.geodesic_resolution", self.geodesic_resolution, 0.01, 10.0)?;
+        validate::in_range("reward.geodesic_margin", self.geodesic_margin, 0.0, 10.0)?;
+        validate::in_range("reward.geodesic_margin_weight", self.geodesic_margin_weight, 1.0, 100.0)
     }
 }
 

@@ -7,8 +7,8 @@
 
 use super::{NavEnv, Outcome, Scenario};
 use crate::error::Result;
-use crate::geometry::{Real, polyline_length};
-use crate::robot::Pose;
+use crate::sim::geometry::{Real, polyline_length};
+use crate::sim::robot::Pose;
 
 /// What one scenario's rollout did.
 #[derive(Debug, Clone, PartialEq)]

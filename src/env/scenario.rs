@@ -12,11 +12,11 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{self, Validate};
 use crate::error::{Error, FieldError, Result};
-use crate::geometry::{Point, Real, Vector};
-use crate::robot::Pose;
-use crate::world::World;
+use crate::sim::geometry::{Point, Real, Vector};
+use crate::sim::robot::Pose;
+use crate::sim::world::World;
+use crate::validate::{self, Validate};
 
 /// Samples tried for one scenario before the map is declared unsuitable.
 pub const MAX_SCENARIO_TRIES: usize = 100_000;
@@ -58,12 +58,12 @@ impl Default for ScenarioConfig {
 
 impl Validate for ScenarioConfig {
     fn validate(&self) -> Result<(), FieldError> {
-        config::in_range("scenario.start_clearance", self.start_clearance, 0.0, 100.0)?;
-        config::in_range("scenario.goal_clearance", self.goal_clearance, 0.0, 100.0)?;
-        config::in_range("scenario.min_distance", self.min_distance, 0.0, 1e5)?;
-        config::in_range("scenario.max_distance", self.max_distance, 1e-3, 1e5)?;
-        config::in_range("scenario.out_of_sight", self.out_of_sight, 0.0, 1.0)?;
-        config::in_range("scenario.retry_failed", self.retry_failed, 0.0, 1.0)?;
+        validate::in_range("scenario.start_clearance", self.start_clearance, 0.0, 100.0)?;
+        validate::in_range("scenario.goal_clearance", self.goal_clearance, 0.0, 100.0)?;
+        validate::in_range("scenario.min_distance", self.min_distance, 0.0, 1e5)?;
+        validate::in_range("scenario.max_distance", self.max_distance, 1e-3, 1e5)?;
+        validate::in_range("scenario.out_of_sight", self.out_of_sight, 0.0, 1.0)?;
+        validate::in_range("scenario.retry_failed", self.retry_failed, 0.0, 1.0)?;
         if self.max_distance < self.min_distance {
             return Err(FieldError::new(
                 "scenario.max_distance",
@@ -146,7 +146,7 @@ mod tests {
 
     #[test]
     fn scenarios_respect_clearance_and_distance() {
-        let map = crate::maps::load_map(std::path::Path::new("fe")).unwrap();
+        let map = crate::sim::maps::load_map(std::path::Path::new("fe")).unwrap();
         let cfg = ScenarioConfig::default();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         for s in cfg.sample_many(&map.world, 0.2, 200, &mut rng).unwrap() {
@@ -159,7 +159,7 @@ mod tests {
 
     #[test]
     fn the_curriculum_hides_goals_and_uniform_turns_it_off() {
-        let map = crate::maps::load_map(std::path::Path::new("fe")).unwrap();
+        let map = crate::sim::maps::load_map(std::path::Path::new("fe")).unwrap();
         let hidden_share = |cfg: &ScenarioConfig| {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
             let s = cfg.sample_many(&map.world, 0.2, 400, &mut rng).unwrap();
@@ -187,7 +187,7 @@ mod tests {
     #[test]
     fn impossible_scenarios_fail_instead_of_looping() {
         let full =
-            World::new("full", 2.0, 2.0, vec![crate::world::Obstacle::Rect { min: [0.0, 0.0], max: [2.0, 2.0] }])
+            World::new("full", 2.0, 2.0, vec![crate::sim::world::Obstacle::Rect { min: [0.0, 0.0], max: [2.0, 2.0] }])
                 .unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         assert!(ScenarioConfig::default().sample(&full, 0.2, &mut rng).is_err());

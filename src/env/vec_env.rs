@@ -14,10 +14,10 @@ use rand::Rng;
 
 use super::{EnvConfig, NavEnv, NavState, Outcome, RewardConfig, Scenario, ScenarioConfig, StepResult};
 use crate::error::{Error, Result};
-use crate::lidar::Lidar;
 use crate::rng::{self, StreamRng};
-use crate::robot::DiffDrive;
-use crate::world::World;
+use crate::sim::lidar::Lidar;
+use crate::sim::robot::DiffDrive;
+use crate::sim::world::World;
 
 /// What a finished episode looked like.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -168,7 +168,7 @@ impl VecEnv {
     }
 
     /// Every robot's position.
-    pub fn positions(&self) -> Vec<crate::geometry::Point> {
+    pub fn positions(&self) -> Vec<crate::sim::geometry::Point> {
         self.envs.iter().map(|e| e.pose().position()).collect()
     }
 
@@ -256,12 +256,12 @@ impl VecEnv {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::lidar::LidarConfig;
-    use crate::robot::RobotConfig;
+    use crate::sim::lidar::LidarConfig;
+    use crate::sim::robot::RobotConfig;
 
     /// Two environments on FE whose episodes end by the step limit after 3 steps.
     fn vec_env(retry_failed: f64) -> VecEnv {
-        let world = Arc::new(crate::maps::load_map(std::path::Path::new("fe")).unwrap().world);
+        let world = Arc::new(crate::sim::maps::load_map(std::path::Path::new("fe")).unwrap().world);
         VecEnv::new(
             vec![world],
             DiffDrive::new(RobotConfig::default()),

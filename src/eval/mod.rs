@@ -2,7 +2,7 @@
 //! compares them: every method drives the same robot in the same simulator from the same start
 //! pose, and the same metrics are taken from each drive.
 //!
-//! Methods (see [`Method`]): PRM-DDPG (the policy follows PRM waypoints, [`crate::nav`]), PRM
+//! Methods (see [`Method`]): PRM-DDPG (the policy follows PRM waypoints, [`crate::drive::follower`]), PRM
 //! and RRT followed by pure pursuit, and the policy alone given the final goal. PRM and
 //! PRM-DDPG share the roadmap of each run, so their difference is only the local controller.
 //!
@@ -13,26 +13,30 @@
 //! planners' wall-clock times, kept apart in [`Timing`], differ run to run.
 
 pub mod figures;
+mod output;
 pub mod report;
+mod types;
 pub mod unseen;
 
 use std::sync::Arc;
 
 use rand::Rng;
-use serde::{Deserialize, Serialize};
 
 use crate::config::ExperimentConfig;
+use crate::drive::{drive_waypoints, pursue};
 use crate::env::ScenarioConfig;
 use crate::error::{Error, Result};
-use crate::geometry::{Point, Real};
-use crate::nav::drive_waypoints;
-use crate::planning::{Drive, DriveOutcome, Path, PlanStatus, Planned, PlannerKind, plan_once, pursue, reference_path};
+use crate::experiment::make_env;
+use crate::planning::{Path, Planned, PlannerKind, plan_once, reference_path};
 use crate::rl::Agent;
 use crate::rng;
-use crate::robot::{DiffDrive, Pose};
-use crate::world::{Obstacle, World};
+use crate::sim::geometry::{Point, Real};
+use crate::sim::robot::{DiffDrive, Pose};
+use crate::sim::world::World;
 
+pub use output::{Outputs, write_outputs};
 pub use report::{MethodSummary, Report, Stat, Timing, wilson_interval};
+pub use types::{Case, EvalPlan, Evaluation, Method, Run, RunOutcome, RunRecord, Trajectory};
 
 /// Most planner seeds per case and most scenarios accepted.
 pub const MAX_RUNS: usize = 10_000;
@@ -40,241 +44,6 @@ pub const MAX_RUNS: usize = 10_000;
 /// Scenario draws per requested scenario before giving up on a map whose free space is split
 /// into parts that cannot reach each other.
 const SCENARIO_TRIES_PER_CASE: usize = 100;
-
-/// An evaluated navigation method.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub enum Method {
-    /// PRM waypoints driven by the policy (the paper's method).
-    #[serde(rename = "prm-ddpg")]
-    PrmDdpg,
-    /// PRM path driven by pure pursuit.
-    #[serde(rename = "prm")]
-    Prm,
-    /// RRT path driven by pure pursuit.
-    #[serde(rename = "rrt")]
-    Rrt,
-    /// The policy alone, given the final goal.
-    #[serde(rename = "ddpg")]
-    Ddpg,
-}
-
-impl Method {
-    /// All methods, in the order tables list them (the paper's Table I order, then DDPG).
-    pub const ALL: [Method; 4] = [Method::PrmDdpg, Method::Prm, Method::Rrt, Method::Ddpg];
-
-    /// Command-line and file name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Method::PrmDdpg => "prm-ddpg",
-            Method::Prm => "prm",
-            Method::Rrt => "rrt",
-            Method::Ddpg => "ddpg",
-        }
-    }
-
-    /// Name in tables and figures.
-    pub fn label(self) -> &'static str {
-        match self {
-            Method::PrmDdpg => "PRM-DDPG",
-            Method::Prm => "PRM",
-            Method::Rrt => "RRT",
-            Method::Ddpg => "DDPG",
-        }
-    }
-
-    /// Whether the method drives with the learned policy.
-    pub fn uses_policy(self) -> bool {
-        matches!(self, Method::PrmDdpg | Method::Ddpg)
-    }
-
-    /// The global planner the method starts with, if any.
-    pub fn planner(self) -> Option<PlannerKind> {
-        match self {
-            Method::PrmDdpg | Method::Prm => Some(PlannerKind::Prm),
-            Method::Rrt => Some(PlannerKind::Rrt),
-            Method::Ddpg => None,
-        }
-    }
-
-    /// Parses a comma-separated list (`prm,rrt,prm-ddpg,ddpg`), keeping table order and
-    /// dropping repeats.
-    pub fn parse_list(text: &str) -> Result<Vec<Method>> {
-        let mut wanted = Vec::new();
-        for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
-            wanted.push(part.parse::<Method>().map_err(Error::Usage)?);
-        }
-        if wanted.is_empty() {
-            return Err(Error::Usage(format!("--methods {text:?}: name at least one of {}", Self::names())));
-        }
-        Ok(Method::ALL.into_iter().filter(|m| wanted.contains(m)).collect())
-    }
-
-    fn names() -> String {
-        Method::ALL.iter().map(|m| m.name()).collect::<Vec<_>>().join(", ")
-    }
-}
-
-impl std::fmt::Display for Method {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for Method {
-    type Err = String;
-
-    fn from_str(s: &str) -> std::result::Result<Self, String> {
-        Method::ALL
-            .into_iter()
-            .find(|m| m.name().eq_ignore_ascii_case(s))
-            .ok_or_else(|| format!("unknown method {s:?}: use one of {}", Method::names()))
-    }
-}
-
-/// How one run ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum RunOutcome {
-    /// Arrived within the goal tolerance without touching anything.
-    Success,
-    /// The robot's disc touched an obstacle or the border.
-    Collision,
-    /// The time limit passed first.
-    Timeout,
-    /// The global planner found no path, so nothing was driven.
-    NoPlan,
-}
-
-impl RunOutcome {
-    /// Lower-case name, as in the JSON.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            RunOutcome::Success => "success",
-            RunOutcome::Collision => "collision",
-            RunOutcome::Timeout => "timeout",
-            RunOutcome::NoPlan => "no_plan",
-        }
-    }
-
-    fn of(drive: &Drive) -> Self {
-        match drive.outcome {
-            DriveOutcome::Arrived => RunOutcome::Success,
-            DriveOutcome::Collided => RunOutcome::Collision,
-            DriveOutcome::TimedOut => RunOutcome::Timeout,
-        }
-    }
-}
-
-/// The metrics of one run: what a row of the paper's Table I reports, and more.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RunRecord {
-    /// The method.
-    pub method: Method,
-    /// Index of the case (start, goal, unseen obstacles) in the report.
-    pub case: usize,
-    /// Index of the planner seed within the case.
-    pub run: usize,
-    /// How it ended.
-    pub outcome: RunOutcome,
-    /// Distance driven, metres.
-    pub driven_length: Real,
-    /// Simulated time driven, seconds (the arrival time when the outcome is success).
-    pub time_s: Real,
-    /// Corners of the driven trajectory (the shared definition, `[planner.corners]`).
-    pub corners: usize,
-    /// Smallest gap between the robot's disc and any obstacle or wall along the trajectory,
-    /// metres (0 when it collided).
-    pub min_clearance: Real,
-    /// Driven length over the case's shortest collision-free path, on success.
-    pub length_ratio: Option<Real>,
-    /// The global planner's outcome, for planned methods.
-    pub plan_status: Option<PlanStatus>,
-    /// The planned path's length, metres.
-    pub planned_length: Option<Real>,
-    /// Waypoints handed to the policy (PRM-DDPG) or path vertices (pure pursuit).
-    pub waypoints: Option<usize>,
-    /// Waypoint switches made by PRM-DDPG.
-    pub switches: Option<usize>,
-    /// Steps the follower turned in place instead of asking the policy (`nav.turn_in_place_deg`).
-    pub turn_steps: Option<usize>,
-    /// Planner wall-clock time, seconds (roadmap build included). Not part of the
-    /// deterministic report: written to `timing.json`.
-    #[serde(skip)]
-    pub planning_time_s: Option<Real>,
-}
-
-/// One run with what a figure of it needs.
-#[derive(Debug, Clone)]
-pub struct Run {
-    /// Its metrics.
-    pub record: RunRecord,
-    /// The global plan, with the roadmap or tree.
-    pub planned: Option<Arc<Planned>>,
-    /// Poses driven, from the start.
-    pub trajectory: Vec<Pose>,
-}
-
-/// The poses one run drove (`trajectories.json`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Trajectory {
-    /// The method.
-    pub method: Method,
-    /// The case.
-    pub case: usize,
-    /// The planner seed within the case.
-    pub run: usize,
-    /// Poses from the start, one per control period.
-    pub poses: Vec<Pose>,
-}
-
-/// One start-goal pair and the world driven there.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Case {
-    /// Start pose (for the paper's query: heading along the shortest path's first segment).
-    pub start: Pose,
-    /// Goal position.
-    pub goal: Point,
-    /// Obstacles in the driven world that the planners' map lacks.
-    pub unseen: Vec<Obstacle>,
-    /// Length of the shortest collision-free path in the driven world, metres.
-    pub reference_length: Real,
-    /// That path's vertices.
-    pub reference_path: Vec<Point>,
-}
-
-/// What an evaluation runs.
-#[derive(Debug, Clone)]
-pub struct EvalPlan {
-    /// Methods, in table order.
-    pub methods: Vec<Method>,
-    /// Master seed of the planners, scenarios and unseen obstacles.
-    pub seed: u64,
-    /// Planner seeds per case (the policy alone is deterministic and runs once).
-    pub runs: usize,
-    /// Unseen obstacles per case.
-    pub unseen: usize,
-    /// What the figure and `paths.json` show: this case of the scenarios, or this run (planner
-    /// seed) of the query.
-    pub show: usize,
-}
-
-/// A finished evaluation: the deterministic report, the wall-clock timings, and one run of
-/// each method (see [`EvalPlan::show`]), for the figure.
-#[derive(Debug, Clone)]
-pub struct Evaluation {
-    /// Tables and per-run records.
-    pub report: Report,
-    /// Planner wall-clock times.
-    pub timing: Vec<Timing>,
-    /// The shown run of each method.
-    pub shown: Vec<Run>,
-    /// Index of the case they ran on.
-    pub shown_case: usize,
-    /// Every run's trajectory, in the order of `report.records`.
-    pub trajectories: Vec<Trajectory>,
-    /// The map the planners used.
-    pub known: Arc<World>,
-}
 
 /// Where a run happens: the map planned on, the world driven, the case and its indices.
 #[derive(Clone, Copy)]
@@ -296,7 +65,7 @@ pub struct Evaluator {
 }
 
 impl Evaluator {
-    /// An evaluator for the robot, lidar, planners and `[nav]` limits of `cfg`, driving with
+    /// An evaluator for the robot, lidar, planners and `[drive]` limits of `cfg`, driving with
     /// `agent` where a method needs the policy.
     pub fn new(cfg: ExperimentConfig, agent: Option<Agent>) -> Self {
         let robot = DiffDrive::new(cfg.robot.clone());
@@ -529,7 +298,8 @@ impl Evaluator {
     /// Drives one method on a case and measures the drive.
     fn drive(&self, method: Method, slot: Slot, planned: Option<Arc<Planned>>) -> Result<Run> {
         let Slot { known, actual, case, c, run } = slot;
-        let nav = &self.cfg.nav;
+        // Every method drives under the same limits and turns in place the same way.
+        let (nav, limits) = (&self.cfg.nav, &self.cfg.drive);
         let path = planned.as_ref().and_then(|p| p.plan.path.clone());
         let mut record = RunRecord {
             method,
@@ -553,23 +323,16 @@ impl Evaluator {
         }
         let drive = match (method, &self.agent) {
             (Method::Prm | Method::Rrt, _) => {
-                // Every method drives under the same limits and turns in place the same way.
-                let pursuit = crate::planning::PursuitConfig {
-                    goal_tolerance: nav.goal_tolerance,
-                    time_limit_s: nav.time_limit_s,
-                    turn_in_place_deg: nav.turn_in_place_deg,
-                    ..self.cfg.planner.pursuit.clone()
-                };
                 let path = path.as_ref().map(|p| p.points.clone()).unwrap_or_default();
-                pursue(actual, &self.robot, &Path::new(path), case.start, &pursuit)
+                pursue(actual, &self.robot, &Path::new(path), case.start, &self.cfg.pursuit, limits)
             }
             (Method::PrmDdpg | Method::Ddpg, Some(agent)) => {
                 let waypoints = match method {
                     Method::PrmDdpg => path.as_ref().map(|p| p.points.clone()).unwrap_or_default(),
                     _ => vec![case.goal],
                 };
-                let mut env = crate::train::make_env(&self.cfg, actual.clone())?;
-                let wd = drive_waypoints(&mut env, known, &waypoints, case.start, nav, |obs| {
+                let mut env = make_env(&self.cfg, actual.clone())?;
+                let wd = drive_waypoints(&mut env, known, &waypoints, case.start, nav, limits, |obs| {
                     let a = agent.act(obs, 1)?;
                     Ok([a[0], a[1]])
                 })?;
@@ -603,94 +366,4 @@ impl Evaluator {
 
 fn angle_to(a: &Point, b: &Point) -> Real {
     (b.y - a.y).atan2(b.x - a.x)
-}
-
-/// Policy file names looked for in a checkpoint directory, in order: a shipped policy, the
-/// best evaluated policy of a run, a run's latest checkpoint.
-pub const POLICY_FILES: [&str; 3] = ["policy.bin", crate::train::BEST_FILE, crate::train::CHECKPOINT_FILE];
-
-/// The policy file `path` names: the file itself, or the first of [`POLICY_FILES`] in the
-/// directory.
-pub fn resolve_policy(path: &std::path::Path) -> Result<std::path::PathBuf> {
-    if path.is_file() {
-        return Ok(path.to_path_buf());
-    }
-    if !path.is_dir() {
-        return Err(Error::Checkpoint {
-            path: path.to_path_buf(),
-            message: "no such file or directory: pass a run directory of `train`, a checkpoint directory \
-                      such as checkpoints/ddpg-fe, or a policy file"
-                .into(),
-        });
-    }
-    POLICY_FILES.iter().map(|f| path.join(f)).find(|p| p.is_file()).ok_or_else(|| Error::Checkpoint {
-        path: path.to_path_buf(),
-        message: format!("holds none of {}: pass a run directory of `train` or a policy file", POLICY_FILES.join(", ")),
-    })
-}
-
-/// The paths of the figure's runs, as data (`paths.json`).
-#[derive(Serialize)]
-struct ShownPaths<'a> {
-    method: Method,
-    outcome: RunOutcome,
-    planned: Option<&'a [Point]>,
-    trajectory: Vec<Point>,
-}
-
-/// Which optional files [`write_outputs`] writes.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Outputs {
-    /// `paths.png` and `paths.svg`.
-    pub figures: bool,
-    /// `trajectories.json`: every run's poses (large for many scenarios).
-    pub trajectories: bool,
-}
-
-/// Writes `table.md`, `table.csv`, `results.json` (deterministic), `timing.json` (wall clock),
-/// `paths.json` and the optional files of `outputs` into `dir`, creating it. Returns the
-/// files written.
-pub fn write_outputs(eval: &Evaluation, dir: &std::path::Path, outputs: Outputs) -> Result<Vec<std::path::PathBuf>> {
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, "cannot create directory", e))?;
-    let shown: Vec<ShownPaths> = eval
-        .shown
-        .iter()
-        .map(|r| ShownPaths {
-            method: r.record.method,
-            outcome: r.record.outcome,
-            planned: r.planned.as_ref().and_then(|p| p.plan.path.as_ref()).map(|p| p.points.as_slice()),
-            trajectory: r.trajectory.iter().map(Pose::position).collect(),
-        })
-        .collect();
-    let files: [(&str, String); 5] = [
-        ("table.md", eval.report.markdown()),
-        ("table.csv", eval.report.csv()),
-        ("results.json", pretty(&eval.report)?),
-        ("timing.json", pretty(&eval.timing)?),
-        ("paths.json", pretty(&shown)?),
-    ];
-    let mut written = Vec::new();
-    for (name, text) in files {
-        let p = dir.join(name);
-        std::fs::write(&p, text).map_err(|e| Error::io(&p, "cannot write", e))?;
-        written.push(p);
-    }
-    if outputs.trajectories {
-        let p = dir.join("trajectories.json");
-        std::fs::write(&p, pretty(&eval.trajectories)?).map_err(|e| Error::io(&p, "cannot write", e))?;
-        written.push(p);
-    }
-    if outputs.figures {
-        for ext in ["png", "svg"] {
-            let p = dir.join(format!("paths.{ext}"));
-            figures::draw_paths(eval, &p)?;
-            written.push(p);
-        }
-    }
-    Ok(written)
-}
-
-/// Pretty JSON with a final newline.
-fn pretty<T: Serialize + ?Sized>(value: &T) -> Result<String> {
-    serde_json::to_string_pretty(value).map(|s| s + "\n").map_err(|e| Error::Usage(format!("cannot encode JSON: {e}")))
 }

@@ -9,9 +9,9 @@
 use rand::Rng;
 
 use crate::error::{Error, Result};
-use crate::geometry::{CONTACT_TOLERANCE, Real, Vector};
 use crate::planning::{Path, ReferenceConfig, reference_path};
-use crate::world::{Obstacle, World};
+use crate::sim::geometry::{CONTACT_TOLERANCE, Real, Vector};
+use crate::sim::world::{Obstacle, World};
 
 /// Circle radii and box half-sides are drawn from this range, metres: a chair leg to a box,
 /// about the robot's own size.
@@ -82,7 +82,7 @@ fn draw_set<R: Rng + ?Sized>(
 ) -> Option<Vec<Obstacle>> {
     let (start, goal) = (route.start()?, route.end()?);
     let length = route.length();
-    let mut set: Vec<(Obstacle, crate::geometry::Point, Real)> = Vec::with_capacity(n);
+    let mut set: Vec<(Obstacle, crate::sim::geometry::Point, Real)> = Vec::with_capacity(n);
     'next: for _ in 0..n {
         for _ in 0..DRAWS_PER_OBSTACLE {
             let s = rng.random::<Real>() * length;
@@ -130,11 +130,11 @@ mod tests {
     use rand::SeedableRng;
 
     use super::*;
-    use crate::geometry::Point;
+    use crate::sim::geometry::Point;
 
     #[test]
     fn obstacles_sit_on_the_route_away_from_the_ends_and_leave_a_way() {
-        let map = crate::maps::load_map(std::path::Path::new("fe")).unwrap();
+        let map = crate::sim::maps::load_map(std::path::Path::new("fe")).unwrap();
         let (start, goal) = (map.start.unwrap(), map.goal.unwrap());
         let cfg = ReferenceConfig::default();
         let route = reference_path(&map.world, 0.2, &start, &goal, &cfg).unwrap().path.unwrap();

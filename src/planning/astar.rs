@@ -16,10 +16,10 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{self, Validate};
 use crate::error::{Error, FieldError, Result};
-use crate::geometry::{CONTACT_TOLERANCE, Point, Real};
-use crate::world::World;
+use crate::sim::geometry::{CONTACT_TOLERANCE, Point, Real};
+use crate::sim::world::World;
+use crate::validate::{self, Validate};
 
 use super::graph::Open;
 use super::path::Path;
@@ -52,7 +52,7 @@ impl Default for AstarConfig {
 
 impl Validate for AstarConfig {
     fn validate(&self) -> Result<(), FieldError> {
-        config::in_range("planner.astar.resolution", self.resolution, 1e-3, 10.0)?;
+        validate::in_range("planner.astar.resolution", self.resolution, 1e-3, 10.0)?;
         if self.connectivity != 8 && self.connectivity != 16 {
             return Err(FieldError::new("planner.astar.connectivity", self.connectivity, "must be 8 or 16"));
         }

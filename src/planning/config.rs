@@ -1,22 +1,21 @@
-//! `[planner]`: every planner's and the pure pursuit controller's settings in one section,
-//! so an evaluation config can embed it as a whole.
+//! `[planner]`: every global planner's settings in one section, so an evaluation config can
+//! embed it as a whole. (Pure pursuit, a controller, is `[pursuit]`: [`crate::drive::pursuit`].)
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{self, Validate};
 use crate::error::FieldError;
-use crate::geometry::{Point, Real};
-use crate::world::World;
+use crate::sim::geometry::{Point, Real};
+use crate::sim::world::World;
+use crate::validate::{self, Validate};
 
 use super::astar::AstarConfig;
 use super::path::CornerConfig;
 use super::prm::PrmConfig;
-use super::pursuit::PursuitConfig;
 use super::reference::ReferenceConfig;
 use super::rrt::RrtConfig;
 use super::shortcut::DEFAULT_MAX_CHECKS;
 
-/// Settings of all planners, the path metrics and the path follower.
+/// Settings of all planners and the path metrics.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlannerConfig {
@@ -37,8 +36,6 @@ pub struct PlannerConfig {
     pub smoothing: SmoothingConfig,
     /// How corners are counted.
     pub corners: CornerConfig,
-    /// Pure pursuit path following.
-    pub pursuit: PursuitConfig,
 }
 
 /// Why a robot of `radius` cannot start or end a planned path at `p`, or `None` if it can: the
@@ -81,7 +78,6 @@ impl Default for PlannerConfig {
             reference: ReferenceConfig::default(),
             smoothing: SmoothingConfig::default(),
             corners: CornerConfig::default(),
-            pursuit: PursuitConfig::default(),
         }
     }
 }
@@ -104,20 +100,19 @@ impl Default for SmoothingConfig {
 
 impl Validate for SmoothingConfig {
     fn validate(&self) -> Result<(), FieldError> {
-        config::count_in_range("planner.smoothing.max_checks", self.max_checks, 1, 100_000_000)
+        validate::count_in_range("planner.smoothing.max_checks", self.max_checks, 1, 100_000_000)
     }
 }
 
 impl Validate for PlannerConfig {
     fn validate(&self) -> Result<(), FieldError> {
-        config::in_range("planner.margin", self.margin, 0.0, 10.0)?;
+        validate::in_range("planner.margin", self.margin, 0.0, 10.0)?;
         self.prm.validate()?;
         self.rrt.validate()?;
         self.astar.validate()?;
         self.reference.validate()?;
         self.smoothing.validate()?;
         self.corners.validate()?;
-        self.pursuit.validate()?;
         Ok(())
     }
 }

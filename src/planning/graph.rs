@@ -4,7 +4,7 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-use crate::geometry::{Point, Real};
+use crate::sim::geometry::{Point, Real};
 
 /// Adjacency lists: for each node, `(neighbour, edge length in metres)`.
 pub(crate) type Adjacency = Vec<Vec<(u32, Real)>>;

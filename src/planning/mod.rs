@@ -13,7 +13,6 @@ mod graph;
 pub mod path;
 pub mod plan;
 pub mod prm;
-pub mod pursuit;
 pub mod reference;
 pub mod rrt;
 pub mod shortcut;
@@ -25,15 +24,14 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
-use crate::geometry::{Point, Real};
-use crate::world::World;
+use crate::sim::geometry::{Point, Real};
+use crate::sim::world::World;
 
 pub use astar::{AstarConfig, GridAstar, OccupancyGrid};
 pub use config::{PlannerConfig, SmoothingConfig};
 pub use path::{CornerConfig, Path, PathMetrics, count_corners, simplify_rdp};
 pub use plan::{Plan, PlanStatus, check_query};
 pub use prm::{Prm, PrmConfig};
-pub use pursuit::{Drive, DriveOutcome, PursuitConfig, pursue};
 pub use reference::{ReferenceConfig, reference_path};
 pub use rrt::{RrtConfig, RrtPlan, Tree, rrt};
 pub use shortcut::shortcut;

@@ -9,11 +9,11 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{self, Validate};
 use crate::error::FieldError;
-use crate::geometry::{Point, Real, polyline_length};
-use crate::robot::Pose;
-use crate::world::World;
+use crate::sim::geometry::{Point, Real, polyline_length};
+use crate::sim::robot::Pose;
+use crate::sim::world::World;
+use crate::validate::{self, Validate};
 
 /// Consecutive points closer than this (metres) are one point for corner counting: a robot
 /// that stands still produces repeated poses, whose zero-length steps have no direction.
@@ -38,8 +38,8 @@ impl Default for CornerConfig {
 
 impl Validate for CornerConfig {
     fn validate(&self) -> Result<(), FieldError> {
-        config::in_range("planner.corners.tolerance", self.tolerance, 0.0, 10.0)?;
-        config::in_range("planner.corners.angle_deg", self.angle_deg, 0.0, 180.0)?;
+        validate::in_range("planner.corners.tolerance", self.tolerance, 0.0, 10.0)?;
+        validate::in_range("planner.corners.angle_deg", self.angle_deg, 0.0, 180.0)?;
         Ok(())
     }
 }

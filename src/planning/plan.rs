@@ -4,8 +4,8 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::{Point, Real};
-use crate::world::World;
+use crate::sim::geometry::{Point, Real};
+use crate::sim::world::World;
 
 use super::path::Path;
 

@@ -12,10 +12,10 @@ use std::time::Instant;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{self, Validate};
 use crate::error::FieldError;
-use crate::geometry::{Point, Real};
-use crate::world::World;
+use crate::sim::geometry::{Point, Real};
+use crate::sim::world::World;
+use crate::validate::{self, Validate};
 
 use super::graph::{self, Adjacency};
 use super::path::Path;
@@ -71,12 +71,12 @@ impl Default for PrmConfig {
 
 impl Validate for PrmConfig {
     fn validate(&self) -> Result<(), FieldError> {
-        config::count_in_range("planner.prm.max_nodes", self.max_nodes, 1, MAX_NODE_LIMIT)?;
-        config::count_in_range("planner.prm.nodes", self.nodes, 0, self.max_nodes)?;
-        config::positive("planner.prm.connection_distance", self.connection_distance)?;
-        config::count_in_range("planner.prm.k_nearest", self.k_nearest, 0, 1000)?;
-        config::count_in_range("planner.prm.growth_batch", self.growth_batch, 1, self.max_nodes)?;
-        config::in_range("planner.prm.time_limit_s", self.time_limit_s, 0.0, 3600.0)?;
+        validate::count_in_range("planner.prm.max_nodes", self.max_nodes, 1, MAX_NODE_LIMIT)?;
+        validate::count_in_range("planner.prm.nodes", self.nodes, 0, self.max_nodes)?;
+        validate::positive("planner.prm.connection_distance", self.connection_distance)?;
+        validate::count_in_range("planner.prm.k_nearest", self.k_nearest, 0, 1000)?;
+        validate::count_in_range("planner.prm.growth_batch", self.growth_batch, 1, self.max_nodes)?;
+        validate::in_range("planner.prm.time_limit_s", self.time_limit_s, 0.0, 3600.0)?;
         Ok(())
     }
 }

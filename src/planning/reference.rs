@@ -30,10 +30,10 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{self, Validate};
 use crate::error::{Error, FieldError, Result};
-use crate::geometry::{Point, Real, Vector};
-use crate::world::{Obstacle, World};
+use crate::sim::geometry::{Point, Real, Vector};
+use crate::sim::world::{Obstacle, World};
+use crate::validate::{self, Validate};
 
 use super::graph::{self, Adjacency};
 use super::path::Path;
@@ -62,7 +62,7 @@ impl Default for ReferenceConfig {
 
 impl Validate for ReferenceConfig {
     fn validate(&self) -> Result<(), FieldError> {
-        config::count_in_range("planner.reference.sides", self.sides, 32, 4096)?;
+        validate::count_in_range("planner.reference.sides", self.sides, 32, 4096)?;
         if !self.sides.is_multiple_of(4) {
             return Err(FieldError::new(
                 "planner.reference.sides",

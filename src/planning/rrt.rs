@@ -13,10 +13,10 @@ use std::time::Instant;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{self, Validate};
 use crate::error::FieldError;
-use crate::geometry::{Point, Real};
-use crate::world::World;
+use crate::sim::geometry::{Point, Real};
+use crate::sim::world::World;
+use crate::validate::{self, Validate};
 
 use super::path::Path;
 use super::plan::{Plan, PlanStatus, check_query};
@@ -68,12 +68,12 @@ impl Default for RrtConfig {
 
 impl Validate for RrtConfig {
     fn validate(&self) -> Result<(), FieldError> {
-        config::in_range("planner.rrt.goal_bias", self.goal_bias, 0.0, 1.0)?;
-        config::in_range("planner.rrt.step", self.step, 1e-3, 100.0)?;
-        config::count_in_range("planner.rrt.max_iterations", self.max_iterations, 1, 10_000_000)?;
-        config::in_range("planner.rrt.goal_tolerance", self.goal_tolerance, 0.0, 100.0)?;
-        config::in_range("planner.rrt.rewire_radius", self.rewire_radius, 1e-3, 100.0)?;
-        config::in_range("planner.rrt.time_limit_s", self.time_limit_s, 0.0, 3600.0)?;
+        validate::in_range("planner.rrt.goal_bias", self.goal_bias, 0.0, 1.0)?;
+        validate::in_range("planner.rrt.step", self.step, 1e-3, 100.0)?;
+        validate::count_in_range("planner.rrt.max_iterations", self.max_iterations, 1, 10_000_000)?;
+        validate::in_range("planner.rrt.goal_tolerance", self.goal_tolerance, 0.0, 100.0)?;
+        validate::in_range("planner.rrt.rewire_radius", self.rewire_radius, 1e-3, 100.0)?;
+        validate::in_range("planner.rrt.time_limit_s", self.time_limit_s, 0.0, 3600.0)?;
         Ok(())
     }
 }

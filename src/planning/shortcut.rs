@@ -5,8 +5,8 @@
 //! option for everything else. Every shortcut is checked exactly with [`World::segment_free`],
 //! and the result never gets longer (triangle inequality) and keeps the path's ends.
 
-use crate::geometry::Real;
-use crate::world::World;
+use crate::sim::geometry::Real;
+use crate::sim::world::World;
 
 use super::path::Path;
 
@@ -46,8 +46,8 @@ pub fn shortcut(world: &World, radius: Real, path: &Path, max_checks: usize) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::Point;
-    use crate::world::Obstacle;
+    use crate::sim::geometry::Point;
+    use crate::sim::world::Obstacle;
 
     #[test]
     fn staircase_around_a_box_becomes_two_segments() {

@@ -5,7 +5,7 @@
 //! query touch only the cells overlapping its disc, and a nearest query grow rings of cells
 //! outwards until no unvisited cell can hold a closer node.
 
-use crate::geometry::{Point, Real};
+use crate::sim::geometry::{Point, Real};
 
 /// Largest number of buckets; the cell size is raised to stay below it on huge maps.
 const MAX_CELLS: usize = 1 << 20;

@@ -7,8 +7,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{self, Validate};
 use crate::error::FieldError;
+use crate::validate::{self, Validate};
 
 /// Largest hidden layer width accepted (a guard against typos such as `5000`).
 const MAX_HIDDEN: usize = 4096;
@@ -96,9 +96,9 @@ impl Default for NoiseConfig {
 
 impl Validate for NoiseConfig {
     fn validate(&self) -> Result<(), FieldError> {
-        config::non_negative("agent.noise.std", self.std)?;
-        config::in_range("agent.noise.std_decay", self.std_decay, 0.0, 1.0)?;
-        config::non_negative("agent.noise.std_min", self.std_min)?;
+        validate::non_negative("agent.noise.std", self.std)?;
+        validate::in_range("agent.noise.std_decay", self.std_decay, 0.0, 1.0)?;
+        validate::non_negative("agent.noise.std_min", self.std_min)?;
         if self.std_min > self.std {
             return Err(FieldError::new(
                 "agent.noise.std_min",
@@ -106,8 +106,8 @@ impl Validate for NoiseConfig {
                 format!("must not exceed agent.noise.std = {}", self.std),
             ));
         }
-        config::non_negative("agent.noise.mean_attraction", self.mean_attraction)?;
-        config::positive("agent.noise.sample_time", self.sample_time)?;
+        validate::non_negative("agent.noise.mean_attraction", self.mean_attraction)?;
+        validate::positive("agent.noise.sample_time", self.sample_time)?;
         if self.kind == NoiseKind::Ou && self.mean_attraction * self.sample_time > 1.0 {
             return Err(FieldError::new(
                 "agent.noise.mean_attraction",
@@ -116,7 +116,7 @@ impl Validate for NoiseConfig {
                  its mean and oscillates",
             ));
         }
-        config::in_range("agent.noise.mean", self.mean, -1.0, 1.0)?;
+        validate::in_range("agent.noise.mean", self.mean, -1.0, 1.0)?;
         Ok(())
     }
 }
@@ -222,20 +222,20 @@ impl Default for AgentConfig {
 impl Validate for AgentConfig {
     fn validate(&self) -> Result<(), FieldError> {
         for (i, &h) in self.actor_hidden.iter().enumerate() {
-            config::count_in_range(&format!("agent.actor_hidden[{i}]"), h, 1, MAX_HIDDEN)?;
+            validate::count_in_range(&format!("agent.actor_hidden[{i}]"), h, 1, MAX_HIDDEN)?;
         }
         for (i, &h) in self.critic_hidden.iter().enumerate() {
-            config::count_in_range(&format!("agent.critic_hidden[{i}]"), h, 1, MAX_HIDDEN)?;
+            validate::count_in_range(&format!("agent.critic_hidden[{i}]"), h, 1, MAX_HIDDEN)?;
         }
-        config::in_range("agent.actor_lr", self.actor_lr, 1e-12, 1.0)?;
-        config::in_range("agent.critic_lr", self.critic_lr, 1e-12, 1.0)?;
-        config::in_range("agent.l2", self.l2, 0.0, 1.0)?;
-        config::positive("agent.grad_threshold", self.grad_threshold)?;
-        config::in_range("agent.adam_beta1", self.adam_beta1, 0.0, 0.999_999)?;
-        config::in_range("agent.adam_beta2", self.adam_beta2, 0.0, 0.999_999_999)?;
-        config::in_range("agent.adam_epsilon", self.adam_epsilon, 1e-12, 1.0)?;
-        config::count_in_range("agent.batch_size", self.batch_size, 1, MAX_BATCH)?;
-        config::count_in_range("agent.buffer_capacity", self.buffer_capacity, 1, MAX_BUFFER)?;
+        validate::in_range("agent.actor_lr", self.actor_lr, 1e-12, 1.0)?;
+        validate::in_range("agent.critic_lr", self.critic_lr, 1e-12, 1.0)?;
+        validate::in_range("agent.l2", self.l2, 0.0, 1.0)?;
+        validate::positive("agent.grad_threshold", self.grad_threshold)?;
+        validate::in_range("agent.adam_beta1", self.adam_beta1, 0.0, 0.999_999)?;
+        validate::in_range("agent.adam_beta2", self.adam_beta2, 0.0, 0.999_999_999)?;
+        validate::in_range("agent.adam_epsilon", self.adam_epsilon, 1e-12, 1.0)?;
+        validate::count_in_range("agent.batch_size", self.batch_size, 1, MAX_BATCH)?;
+        validate::count_in_range("agent.buffer_capacity", self.buffer_capacity, 1, MAX_BUFFER)?;
         if self.buffer_capacity < self.batch_size {
             return Err(FieldError::new(
                 "agent.buffer_capacity",
@@ -243,13 +243,13 @@ impl Validate for AgentConfig {
                 format!("must be at least agent.batch_size = {}", self.batch_size),
             ));
         }
-        config::in_range("agent.gamma", self.gamma, 0.0, 1.0)?;
-        config::in_range("agent.tau", self.tau, 0.0, 1.0)?;
+        validate::in_range("agent.gamma", self.gamma, 0.0, 1.0)?;
+        validate::in_range("agent.tau", self.tau, 0.0, 1.0)?;
         self.noise.validate()?;
-        config::count_in_range("agent.n_critics", self.n_critics, 1, 2)?;
-        config::count_in_range("agent.policy_delay", self.policy_delay, 1, MAX_POLICY_DELAY)?;
-        config::in_range("agent.target_noise", self.target_noise, 0.0, 10.0)?;
-        config::in_range("agent.target_noise_clip", self.target_noise_clip, 0.0, 10.0)?;
+        validate::count_in_range("agent.n_critics", self.n_critics, 1, 2)?;
+        validate::count_in_range("agent.policy_delay", self.policy_delay, 1, MAX_POLICY_DELAY)?;
+        validate::in_range("agent.target_noise", self.target_noise, 0.0, 10.0)?;
+        validate::in_range("agent.target_noise_clip", self.target_noise_clip, 0.0, 10.0)?;
         Ok(())
     }
 }

@@ -115,7 +115,7 @@ impl Agent {
     /// A fresh agent for observations of `obs_dim` values, networks initialised from `seed`
     /// (same seed, same weights, whatever else the process does). `cfg` must be valid.
     pub fn new(obs_dim: usize, cfg: &AgentConfig, seed: u64) -> Result<Self> {
-        use crate::config::Validate;
+        use crate::validate::Validate;
         cfg.validate().map_err(|e| Error::Usage(format!("invalid agent config: {e}")))?;
         if obs_dim == 0 {
             return Err(Error::Usage("the agent needs at least one observation value".into()));

@@ -18,7 +18,6 @@ pub mod networks;
 pub mod noise;
 pub mod replay;
 
-pub use checkpoint::{Bundle, write_atomic};
 pub use config::{AgentConfig, BackendKind, InitKind, NoiseConfig, NoiseKind};
 pub use ddpg::{Agent, UpdateStats, devices, soft_update};
 pub use networks::{ACTION_DIM, Actor, Critic, NetworkShape};

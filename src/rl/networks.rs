@@ -15,8 +15,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::rl::config::InitKind;
 
-/// Dimension of the action: (linear, angular) velocity command, each in [-1, 1].
-pub const ACTION_DIM: usize = 2;
+pub use crate::sim::robot::ACTION_DIM;
 
 /// The sizes that fix the networks' parameter shapes; a checkpoint must match them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]

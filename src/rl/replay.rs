@@ -11,7 +11,7 @@
 //! action_dim, `u32` padding, `u64` capacity, `u64` len, `u64` next (the ring's write
 //! position), then the first `len` rows of obs, action, reward, next_obs, terminated,
 //! truncated, each as consecutive `f32`s. Integrity (a checksum) is the job of the container
-//! the trainer puts it in ([`crate::rl::checkpoint::Bundle`]).
+//! the trainer puts it in ([`crate::io::Bundle`]).
 
 use std::path::Path;
 
@@ -79,6 +79,21 @@ pub struct ReplayBuffer {
     truncated: Vec<f32>,
 }
 
+/// Largest replay buffer a config may ask for, bytes (8 GiB): it is allocated up front, and an
+/// allocation beyond the machine's memory would abort instead of failing with a message.
+pub const MAX_REPLAY_BYTES: u64 = 8 << 30;
+
+// A checkpoint holds the replay buffer plus the networks: the bundle reader must accept it.
+const _: () = assert!(MAX_REPLAY_BYTES + (2 << 30) <= crate::io::MAX_BUNDLE_BYTES);
+
+/// Bytes a buffer of `capacity` transitions takes: per row two observations, the action, the
+/// reward and the two done flags, as `f32`; `None` on overflow. The one formula the buffer and
+/// the config's memory check both use.
+pub fn replay_bytes(capacity: usize, obs_dim: usize, action_dim: usize) -> Option<u64> {
+    let floats_per_row = (obs_dim as u64).checked_mul(2)?.checked_add(action_dim as u64)?.checked_add(3)?;
+    floats_per_row.checked_mul(4)?.checked_mul(capacity as u64)
+}
+
 impl ReplayBuffer {
     /// An empty buffer holding up to `capacity` transitions. Memory is allocated up front
     /// (zeroed pages, so the OS commits it as rows are written).
@@ -89,14 +104,12 @@ impl ReplayBuffer {
                  {obs_dim}, {action_dim})"
             )));
         }
-        let bytes = (2 * obs_dim as u64 + action_dim as u64 + 3)
-            .checked_mul(4 * capacity as u64)
-            .filter(|&b| b <= crate::config::MAX_REPLAY_BYTES);
+        let bytes = replay_bytes(capacity, obs_dim, action_dim).filter(|&b| b <= MAX_REPLAY_BYTES);
         if bytes.is_none() {
             return Err(Error::Usage(format!(
                 "a replay buffer of {capacity} transitions of obs_dim {obs_dim} needs more than the {} GiB \
-                 allowed (config::MAX_REPLAY_BYTES)",
-                crate::config::MAX_REPLAY_BYTES >> 30
+                 allowed (rl::replay::MAX_REPLAY_BYTES)",
+                MAX_REPLAY_BYTES >> 30
             )));
         }
         Ok(Self {
@@ -272,11 +285,10 @@ impl ReplayBuffer {
             )));
         }
         let floats = len.checked_mul(2 * o + a + 3).ok_or_else(|| bad("sizes overflow".into()))?;
-        let cap_bytes = (cap as u64).checked_mul(4 * (2 * o as u64 + a as u64 + 3));
-        if cap_bytes.is_none_or(|b| b > crate::config::MAX_REPLAY_BYTES) {
+        if replay_bytes(cap, o, a).is_none_or(|b| b > MAX_REPLAY_BYTES) {
             return Err(bad(format!(
-                "capacity {cap} of obs_dim {o} would need more than the {} GiB allowed (config::MAX_REPLAY_BYTES)",
-                crate::config::MAX_REPLAY_BYTES >> 30
+                "capacity {cap} of obs_dim {o} would need more than the {} GiB allowed (rl::replay::MAX_REPLAY_BYTES)",
+                MAX_REPLAY_BYTES >> 30
             )));
         }
         let expected = HEADER_LEN + 4 * floats;

@@ -9,16 +9,16 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{self, Validate};
+use super::{Drive, DriveLimits, Stepped, run_loop};
 use crate::env::{NavEnv, Outcome};
 use crate::error::{FieldError, Result};
-use crate::geometry::{Point, Real};
-use crate::planning::{Drive, DriveOutcome};
-use crate::robot::{Pose, wrap_angle};
-use crate::world::World;
+use crate::sim::geometry::{Point, Real};
+use crate::sim::robot::{Pose, wrap_angle};
+use crate::sim::world::World;
+use crate::validate::{self, Validate};
 
-/// `[nav]`: how a learned policy follows waypoints, and the limits every evaluated method
-/// drives under.
+/// `[nav]`: how a learned policy follows waypoints (the limits it drives under are
+/// [`DriveLimits`], shared by every method).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct NavConfig {
@@ -35,43 +35,19 @@ pub struct NavConfig {
     /// Never skip to a waypoint farther than this, metres (default 8: the longest goal
     /// distance the shipped policy was trained on). Range 0.01 to 1,000,000.
     pub max_skip_distance: Real,
-    /// Turn in place at the full rate, instead of asking the policy, while the current
-    /// waypoint lies more than this many degrees off the heading (default 90; 180 turns it
-    /// off). The observation's goal angle jumps from +1 to -1 directly behind the robot, and
-    /// the policy, seeing its turn direction flip every step, can freeze there. `eval` gives
-    /// pure pursuit the same rule (`planner.pursuit.turn_in_place_deg`), so no method gets
-    /// help the others lack. Range 0 to 180.
-    pub turn_in_place_deg: Real,
-    /// Arrival when the robot's centre is this close to the final goal, metres (default 0.2,
-    /// the paper's). Range 0.001 to 100.
-    pub goal_tolerance: Real,
-    /// Give up after this much simulated time, seconds (default 300). Applies to every method
-    /// `eval` runs, pure pursuit included. Range 0.1 to 100,000.
-    pub time_limit_s: Real,
 }
 
 impl Default for NavConfig {
     fn default() -> Self {
-        Self {
-            switch_radius: 0.5,
-            line_of_sight: true,
-            sight_margin: 0.2,
-            max_skip_distance: 8.0,
-            turn_in_place_deg: 90.0,
-            goal_tolerance: 0.2,
-            time_limit_s: 300.0,
-        }
+        Self { switch_radius: 0.5, line_of_sight: true, sight_margin: 0.2, max_skip_distance: 8.0 }
     }
 }
 
 impl Validate for NavConfig {
     fn validate(&self) -> Result<(), FieldError> {
-        config::in_range("nav.switch_radius", self.switch_radius, 0.01, 100.0)?;
-        config::in_range("nav.sight_margin", self.sight_margin, 0.0, 10.0)?;
-        config::in_range("nav.max_skip_distance", self.max_skip_distance, 0.01, 1e6)?;
-        config::in_range("nav.turn_in_place_deg", self.turn_in_place_deg, 0.0, 180.0)?;
-        config::in_range("nav.goal_tolerance", self.goal_tolerance, 1e-3, 100.0)?;
-        config::in_range("nav.time_limit_s", self.time_limit_s, 0.1, 100_000.0)?;
+        validate::in_range("nav.switch_radius", self.switch_radius, 0.01, 100.0)?;
+        validate::in_range("nav.sight_margin", self.sight_margin, 0.0, 10.0)?;
+        validate::in_range("nav.max_skip_distance", self.max_skip_distance, 0.01, 1e6)?;
         Ok(())
     }
 }
@@ -152,7 +128,7 @@ impl Route<'_> {
 /// collides in `env`'s world, or runs out of time.
 ///
 /// `env` supplies the robot, the lidar and the world driven and sensed; its own step limit and
-/// goal test are not used (the time limit and tolerance come from `cfg`). `known` is the map
+/// goal test are not used (the time limit and tolerance come from `limits`). `known` is the map
 /// for line-of-sight checks. An empty `waypoints` means "stay at the start".
 pub fn drive_waypoints<P>(
     env: &mut NavEnv,
@@ -160,6 +136,7 @@ pub fn drive_waypoints<P>(
     waypoints: &[Point],
     start: Pose,
     cfg: &NavConfig,
+    limits: &DriveLimits,
     mut policy: P,
 ) -> Result<WaypointDrive>
 where
@@ -169,38 +146,23 @@ where
     let waypoints = if waypoints.is_empty() { std::slice::from_ref(&goal) } else { waypoints };
     let radius = env.robot().radius();
     let dt = env.robot().config.dt;
-    let max_steps = (cfg.time_limit_s / dt).ceil() as usize;
     let mut switches = Vec::new();
     let route = Route { known, radius, waypoints, cfg };
     let mut k = route.select(0, &start.position(), 0, &mut switches);
     env.reset(start, waypoints[k]);
-    let mut trajectory = vec![start];
-    let mut length = 0.0;
     let mut obs = vec![0.0f32; env.obs_dim()];
     let mut turn_steps = 0;
-    let finish = |trajectory, length, steps: usize, outcome, switches, turn_steps| WaypointDrive {
-        drive: Drive { trajectory, length, time_s: steps as Real * dt, outcome },
-        switches,
-        turn_steps,
-    };
-    if !env.world().is_free(&start.position(), radius) {
-        return Ok(finish(trajectory, 0.0, 0, DriveOutcome::Collided, switches, 0));
-    }
-    let turn_limit = cfg.turn_in_place_deg.to_radians();
-    for step in 0..max_steps {
-        let here = env.pose().position();
-        if (here - goal).norm() <= cfg.goal_tolerance {
-            return Ok(finish(trajectory, length, step, DriveOutcome::Arrived, switches, turn_steps));
-        }
+    let start_free = env.world().is_free(&start.position(), radius);
+    let drive = run_loop(start, goal, start_free, dt, limits, |step, pose| {
+        let here = pose.position();
         let next = route.select(k, &here, step, &mut switches);
         if next != k {
             k = next;
             env.set_goal(waypoints[k]);
         }
-        let pose = env.pose();
         let to = waypoints[k] - here;
         let off = wrap_angle(to.y.atan2(to.x) - pose.theta);
-        let action = if cfg.turn_in_place_deg < 180.0 && off.abs() > turn_limit {
+        let action = if limits.turns_in_place(off) {
             // Zero speed (the action's -1) and the full turn rate toward the waypoint.
             turn_steps += 1;
             [-1.0, if off > 0.0 { 1.0 } else { -1.0 }]
@@ -209,18 +171,13 @@ where
             policy(&obs)?
         };
         let result = env.step(action);
-        length += env.state().prev_cmd.0 * dt;
-        trajectory.push(env.pose());
-        if result.outcome == Outcome::Collision {
-            return Ok(finish(trajectory, length, step + 1, DriveOutcome::Collided, switches, turn_steps));
-        }
-    }
-    let outcome = if (env.pose().position() - goal).norm() <= cfg.goal_tolerance {
-        DriveOutcome::Arrived
-    } else {
-        DriveOutcome::TimedOut
-    };
-    Ok(finish(trajectory, length, max_steps, outcome, switches, turn_steps))
+        Ok(Stepped {
+            pose: env.pose(),
+            distance: env.state().prev_cmd.0 * dt,
+            collided: result.outcome == Outcome::Collision,
+        })
+    })?;
+    Ok(WaypointDrive { drive, switches, turn_steps })
 }
 
 #[cfg(test)]
@@ -228,10 +185,14 @@ mod tests {
     use std::sync::Arc;
 
     use super::*;
+    use crate::drive::DriveOutcome;
+
+    /// The default drive limits.
+    const LIMITS: DriveLimits = DriveLimits { goal_tolerance: 0.2, time_limit_s: 300.0, turn_in_place_deg: 90.0 };
     use crate::env::{EnvConfig, RewardConfig};
-    use crate::lidar::{Lidar, LidarConfig};
-    use crate::robot::{DiffDrive, RobotConfig};
-    use crate::world::Obstacle;
+    use crate::sim::lidar::{Lidar, LidarConfig};
+    use crate::sim::robot::{DiffDrive, RobotConfig};
+    use crate::sim::world::Obstacle;
 
     fn env_on(world: &World) -> NavEnv {
         NavEnv::new(
@@ -261,7 +222,8 @@ mod tests {
         let world = open();
         let cfg = NavConfig { line_of_sight: false, ..NavConfig::default() };
         let wps = [Point::new(4.0, 2.0), Point::new(4.0, 5.0), Point::new(7.0, 5.0)];
-        let out = drive_waypoints(&mut env_on(&world), &world, &wps, Pose::new(1.0, 2.0, 0.0), &cfg, steer).unwrap();
+        let out =
+            drive_waypoints(&mut env_on(&world), &world, &wps, Pose::new(1.0, 2.0, 0.0), &cfg, &LIMITS, steer).unwrap();
         assert_eq!(out.drive.outcome, DriveOutcome::Arrived, "{:?}", out.drive.time_s);
         let taken: Vec<usize> = out.switches.iter().map(|s| s.waypoint).collect();
         assert_eq!(taken, vec![1, 2]);
@@ -285,7 +247,8 @@ mod tests {
         let world = World::new("wall", 10.0, 10.0, vec![wall]).unwrap();
         let wps = [Point::new(2.0, 5.0), Point::new(3.0, 1.5), Point::new(6.0, 1.5), Point::new(8.0, 6.0)];
         let start = Pose::new(1.0, 8.0, -std::f64::consts::FRAC_PI_2);
-        let out = drive_waypoints(&mut env_on(&world), &world, &wps, start, &NavConfig::default(), steer).unwrap();
+        let out =
+            drive_waypoints(&mut env_on(&world), &world, &wps, start, &NavConfig::default(), &LIMITS, steer).unwrap();
         assert_eq!(out.drive.outcome, DriveOutcome::Arrived);
         // From the start, (3, 1.5) is visible past (2, 5): skipped at step 0.
         assert_eq!(out.switches[0], Switch { step: 0, waypoint: 1, reason: SwitchReason::LineOfSight });
@@ -300,7 +263,7 @@ mod tests {
         assert!(out.drive.trajectory[to_goal.step].position().y < 3.0);
         // Skipping made the drive shorter than visiting every waypoint.
         let cfg = NavConfig { line_of_sight: false, ..NavConfig::default() };
-        let all = drive_waypoints(&mut env_on(&world), &world, &wps, start, &cfg, steer).unwrap();
+        let all = drive_waypoints(&mut env_on(&world), &world, &wps, start, &cfg, &LIMITS, steer).unwrap();
         assert_eq!(all.drive.outcome, DriveOutcome::Arrived);
         assert!(out.drive.length < all.drive.length - 0.5, "{} vs {}", out.drive.length, all.drive.length);
     }
@@ -308,9 +271,11 @@ mod tests {
     #[test]
     fn time_limit_ends_the_drive() {
         let world = open();
-        let cfg = NavConfig { time_limit_s: 2.0, ..NavConfig::default() };
+        let cfg = NavConfig::default();
+        let lim = DriveLimits { time_limit_s: 2.0, ..DriveLimits::default() };
         let wps = [Point::new(8.0, 8.0)];
-        let out = drive_waypoints(&mut env_on(&world), &world, &wps, Pose::new(1.0, 1.0, 0.0), &cfg, steer).unwrap();
+        let out =
+            drive_waypoints(&mut env_on(&world), &world, &wps, Pose::new(1.0, 1.0, 0.0), &cfg, &lim, steer).unwrap();
         assert_eq!(out.drive.outcome, DriveOutcome::TimedOut);
         assert_eq!(out.drive.trajectory.len(), 21);
         assert!((out.drive.time_s - 2.0).abs() < 1e-9);
@@ -330,7 +295,8 @@ mod tests {
             steer(obs)
         };
         let start = Pose::new(5.0, 5.0, 0.0);
-        let out = drive_waypoints(&mut env_on(&world), &world, &wps, start, &NavConfig::default(), watched).unwrap();
+        let out =
+            drive_waypoints(&mut env_on(&world), &world, &wps, start, &NavConfig::default(), &LIMITS, watched).unwrap();
         assert_eq!(out.drive.outcome, DriveOutcome::Arrived);
         // From facing away (180 degrees off) to 90 degrees off at 1 rad/s, 0.1 s a step; then
         // the policy turns the rest of the way itself.
@@ -341,10 +307,12 @@ mod tests {
         let p = out.drive.trajectory[out.turn_steps].position();
         assert!((p - Point::new(5.0, 5.0)).norm() < 1e-9);
         // Disabled at 180 degrees: the policy is asked from the first step.
-        let cfg = NavConfig { turn_in_place_deg: 180.0, time_limit_s: 1.0, ..NavConfig::default() };
-        let out =
-            drive_waypoints(&mut env_on(&world), &world, &wps, Pose::new(5.0, 5.0, 0.0), &cfg, |_| Ok([1.0, 0.0]))
-                .unwrap();
+        let cfg = NavConfig::default();
+        let lim = DriveLimits { turn_in_place_deg: 180.0, time_limit_s: 1.0, ..DriveLimits::default() };
+        let out = drive_waypoints(&mut env_on(&world), &world, &wps, Pose::new(5.0, 5.0, 0.0), &cfg, &lim, |_| {
+            Ok([1.0, 0.0])
+        })
+        .unwrap();
         assert_eq!(out.turn_steps, 0);
         assert!(out.drive.length > 0.2);
     }
@@ -355,9 +323,16 @@ mod tests {
         let known = open();
         let actual = World::new("box", 10.0, 10.0, vec![Obstacle::Rect { min: [4.0, 0.0], max: [5.0, 10.0] }]).unwrap();
         let wps = [Point::new(8.0, 5.0)];
-        let out =
-            drive_waypoints(&mut env_on(&actual), &known, &wps, Pose::new(1.0, 5.0, 0.0), &NavConfig::default(), steer)
-                .unwrap();
+        let out = drive_waypoints(
+            &mut env_on(&actual),
+            &known,
+            &wps,
+            Pose::new(1.0, 5.0, 0.0),
+            &NavConfig::default(),
+            &LIMITS,
+            steer,
+        )
+        .unwrap();
         assert_eq!(out.drive.outcome, DriveOutcome::Collided);
         let last = out.drive.trajectory.last().unwrap().position();
         assert!((3.6..=4.0).contains(&last.x), "{last:?}");

@@ -13,15 +13,16 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{self, Validate};
 use crate::error::FieldError;
-use crate::geometry::{Point, Real};
-use crate::robot::{DiffDrive, Pose};
-use crate::world::World;
+use crate::sim::geometry::{Point, Real};
+use crate::sim::robot::{DiffDrive, Pose};
+use crate::sim::world::World;
+use crate::validate::{self, Validate};
 
-use super::path::Path;
+use super::{Drive, DriveLimits, Stepped, run_loop};
+use crate::planning::Path;
 
-/// `planner.pursuit`: the controller's settings.
+/// `[pursuit]`: the controller's settings (before: `[planner.pursuit]`, still read).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PursuitConfig {
@@ -33,93 +34,20 @@ pub struct PursuitConfig {
     pub speed: Real,
     /// Largest turn rate commanded, rad/s (paper: 1). Range 0.001 to 100.
     pub max_angular: Real,
-    /// Arrival when the robot's centre is this close to the goal, metres (paper: 0.2).
-    /// Range 0.001 to 100.
-    pub goal_tolerance: Real,
-    /// Give up after this much simulated time, seconds (default 300: a 20 m x 15 m map's
-    /// paths take about a minute at 0.3 m/s). Range 0.1 to 100,000.
-    pub time_limit_s: Real,
-    /// Turn in place (speed 0, full turn rate) while the lookahead point lies more than this
-    /// many degrees off the heading (default 90; 180 keeps MathWorks' behaviour of driving on
-    /// at full speed while turning, which swings the robot into obstacles beside a start
-    /// that faces away from the path). Range 0 to 180.
-    pub turn_in_place_deg: Real,
 }
 
 impl Default for PursuitConfig {
     fn default() -> Self {
-        Self {
-            lookahead: 0.5,
-            speed: 0.3,
-            max_angular: 1.0,
-            goal_tolerance: 0.2,
-            time_limit_s: 300.0,
-            turn_in_place_deg: 90.0,
-        }
+        Self { lookahead: 0.5, speed: 0.3, max_angular: 1.0 }
     }
 }
 
 impl Validate for PursuitConfig {
     fn validate(&self) -> Result<(), FieldError> {
-        config::in_range("planner.pursuit.lookahead", self.lookahead, 0.01, 100.0)?;
-        config::in_range("planner.pursuit.speed", self.speed, 1e-3, 100.0)?;
-        config::in_range("planner.pursuit.max_angular", self.max_angular, 1e-3, 100.0)?;
-        config::in_range("planner.pursuit.goal_tolerance", self.goal_tolerance, 1e-3, 100.0)?;
-        config::in_range("planner.pursuit.time_limit_s", self.time_limit_s, 0.1, 100_000.0)?;
-        config::in_range("planner.pursuit.turn_in_place_deg", self.turn_in_place_deg, 0.0, 180.0)?;
+        validate::in_range("pursuit.lookahead", self.lookahead, 0.01, 100.0)?;
+        validate::in_range("pursuit.speed", self.speed, 1e-3, 100.0)?;
+        validate::in_range("pursuit.max_angular", self.max_angular, 1e-3, 100.0)?;
         Ok(())
-    }
-}
-
-/// How a drive ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum DriveOutcome {
-    /// The robot came within the goal tolerance without colliding.
-    Arrived,
-    /// The robot's disc hit an obstacle or the wall (the trajectory ends with that step).
-    Collided,
-    /// The time limit passed first.
-    TimedOut,
-}
-
-impl std::fmt::Display for DriveOutcome {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            DriveOutcome::Arrived => "arrived",
-            DriveOutcome::Collided => "collided",
-            DriveOutcome::TimedOut => "timed_out",
-        })
-    }
-}
-
-/// A simulated drive along a path.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Drive {
-    /// Poses from the start, one per control period.
-    pub trajectory: Vec<Pose>,
-    /// Distance driven, metres (the arcs' lengths).
-    pub length: Real,
-    /// Simulated time driven, seconds.
-    pub time_s: Real,
-    /// How it ended.
-    pub outcome: DriveOutcome,
-}
-
-impl Drive {
-    /// Arrival time, seconds, if the robot arrived.
-    pub fn arrival_time(&self) -> Option<Real> {
-        (self.outcome == DriveOutcome::Arrived).then_some(self.time_s)
-    }
-
-    /// Whether the drive ended in a collision.
-    pub fn collided(&self) -> bool {
-        self.outcome == DriveOutcome::Collided
-    }
-
-    /// The driven positions as a path (for metrics and pictures).
-    pub fn path(&self) -> Path {
-        Path::new(self.trajectory.iter().map(Pose::position).collect())
     }
 }
 
@@ -172,13 +100,21 @@ impl Track<'_> {
 }
 
 /// Drives `robot` from `start` along `path` with pure pursuit until it arrives at the path's
-/// end, collides, or runs out of time. An empty path means "stay": the goal is the start.
+/// end, collides, or runs out of time (`limits`). An empty path means "stay": the goal is the
+/// start.
 ///
 /// The command is `v = speed` and `w = v * 2 y / d^2` for the lookahead point at `(x, y)` in
 /// the robot frame and distance `d`, clamped to `max_angular` (and by the robot to its
 /// limits); a lookahead point behind the robot turns it at the full rate, and one more than
-/// `turn_in_place_deg` off the heading turns it in place.
-pub fn pursue(world: &World, robot: &DiffDrive, path: &Path, start: Pose, config: &PursuitConfig) -> Drive {
+/// `limits.turn_in_place_deg` off the heading turns it in place.
+pub fn pursue(
+    world: &World,
+    robot: &DiffDrive,
+    path: &Path,
+    start: Pose,
+    config: &PursuitConfig,
+    limits: &DriveLimits,
+) -> Drive {
     let pts: Vec<Point> = if path.points.is_empty() { vec![start.position()] } else { path.points.clone() };
     let goal = *pts.last().unwrap_or(&start.position());
     let mut cum = Vec::with_capacity(pts.len());
@@ -191,26 +127,11 @@ pub fn pursue(world: &World, robot: &DiffDrive, path: &Path, start: Pose, config
     }
     let track = Track { pts: &pts, cum };
     let dt = robot.config.dt;
-    let max_steps = (config.time_limit_s / dt).ceil() as usize;
     let radius = robot.radius();
-    let mut pose = start;
-    let mut trajectory = vec![pose];
-    let mut length = 0.0;
     let mut s = 0.0;
-    let finish = |trajectory: Vec<Pose>, length: Real, steps: usize, outcome| Drive {
-        trajectory,
-        length,
-        time_s: steps as Real * dt,
-        outcome,
-    };
-    if !world.is_free(&pose.position(), radius) {
-        return finish(trajectory, 0.0, 0, DriveOutcome::Collided);
-    }
-    for step in 0..max_steps {
+    let start_free = world.is_free(&start.position(), radius);
+    let drive = run_loop(start, goal, start_free, dt, limits, |_, pose| {
         let here = pose.position();
-        if (here - goal).norm() <= config.goal_tolerance {
-            return finish(trajectory, length, step, DriveOutcome::Arrived);
-        }
         s = track.progress(&here, s, config.lookahead);
         let target = track.at(s + config.lookahead);
         let (c, sn) = (pose.theta.cos(), pose.theta.sin());
@@ -225,21 +146,14 @@ pub fn pursue(world: &World, robot: &DiffDrive, path: &Path, start: Pose, config
         } else {
             0.0
         };
-        let off = ly.atan2(lx).abs();
-        let v = if config.turn_in_place_deg < 180.0 && off > config.turn_in_place_deg.to_radians() { 0.0 } else { v };
+        let v = if limits.turns_in_place(ly.atan2(lx)) { 0.0 } else { v };
         let (v, _) = robot.clamp(v, w);
         let next = robot.step(pose, v, w);
-        length += v * dt;
-        trajectory.push(next);
-        if !world.segment_free(&here, &next.position(), radius) {
-            return finish(trajectory, length, step + 1, DriveOutcome::Collided);
-        }
-        pose = next;
+        let collided = !world.segment_free(&here, &next.position(), radius);
+        Ok::<_, std::convert::Infallible>(Stepped { pose: next, distance: v * dt, collided })
+    });
+    match drive {
+        Ok(d) => d,
+        Err(never) => match never {},
     }
-    let outcome = if (pose.position() - goal).norm() <= config.goal_tolerance {
-        DriveOutcome::Arrived
-    } else {
-        DriveOutcome::TimedOut
-    };
-    finish(trajectory, length, max_steps, outcome)
 }

@@ -23,7 +23,7 @@ struct Log {
 
 impl Log {
     fn read(path: &Path) -> Result<Self> {
-        let text = crate::error::read_text(path)?;
+        let text = crate::io::read_text(path)?;
         // A running or killed `train` may leave a last row without its newline: not yet a row.
         let complete = match text.rfind('\n') {
             Some(end) if !text.ends_with('\n') => &text[..=end],

@@ -25,13 +25,13 @@ use std::collections::HashMap;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, FieldError, Result};
-use crate::geometry::{Point, Real};
-use crate::world::{MAX_OBSTACLES, Obstacle, World};
+use crate::sim::geometry::{Point, Real};
+use crate::sim::world::{MAX_OBSTACLES, Obstacle, World};
 
 /// The paper's FE map, compiled in so `fe` works from any directory.
-const FE_TOML: &str = include_str!("../configs/maps/fe.toml");
+const FE_TOML: &str = include_str!("../../configs/maps/fe.toml");
 /// The paper's SE map, compiled in so `se` works from any directory.
-const SE_TOML: &str = include_str!("../configs/maps/se.toml");
+const SE_TOML: &str = include_str!("../../configs/maps/se.toml");
 
 /// Largest occupancy image accepted, in cells (for example 8,000 x 8,000). Larger maps should
 /// be downsampled first; the limit keeps a lying or huge header from exhausting memory.
@@ -103,7 +103,7 @@ pub fn load_map(name_or_path: &Path) -> Result<Map> {
     let ext = name_or_path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
     match ext.as_deref() {
         Some("toml") => parse_toml_map(
-            &crate::error::read_text_limited(
+            &crate::io::read_text_limited(
                 name_or_path,
                 MAX_MAP_FILE_BYTES,
                 "TOML map (use a ROS occupancy map for larger maps)",
@@ -120,7 +120,7 @@ pub fn load_map(name_or_path: &Path) -> Result<Map> {
 
 /// Parses a TOML map whose text came from `path`.
 pub fn parse_toml_map(text: &str, path: &Path) -> Result<Map> {
-    let file: MapFile = crate::config::parse_toml_str(text, path)?;
+    let file: MapFile = crate::io::parse_toml_str(text, path)?;
     let name = file.name.clone().unwrap_or_else(|| stem(path));
     let world = World::new(name, file.width, file.height, file.obstacles).map_err(|e| e.in_file(path))?;
     let start = file.start.map(|p| Point::new(p[0], p[1]));
@@ -167,7 +167,7 @@ struct RosMapYaml {
 
 /// Loads a ROS map_server map (YAML + PGM/PNG).
 pub fn load_ros_map(yaml_path: &Path) -> Result<Map> {
-    let text = crate::error::read_text_limited(yaml_path, MAX_ROS_YAML_BYTES, "ROS map YAML file")?;
+    let text = crate::io::read_text_limited(yaml_path, MAX_ROS_YAML_BYTES, "ROS map YAML file")?;
     let y: RosMapYaml = serde_yaml_ng::from_str(&text).map_err(|e| Error::parse(yaml_path, e.to_string()))?;
     let bad = |key: &str, value: String, problem: &str| Err(FieldError::new(key, value, problem).in_file(yaml_path));
     if !(y.resolution.is_finite() && y.resolution > 0.0 && y.resolution <= 100.0) {

@@ -8,11 +8,11 @@ use rand::Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{self, Validate};
 use crate::error::FieldError;
-use crate::geometry::Real;
-use crate::robot::Pose;
-use crate::world::World;
+use crate::sim::geometry::Real;
+use crate::sim::robot::Pose;
+use crate::sim::world::World;
+use crate::validate::{self, Validate};
 
 /// Most beams a scan may have: beyond this the observation would dwarf everything else.
 pub const MAX_BEAMS: usize = 1_024;
@@ -43,10 +43,10 @@ impl Default for LidarConfig {
 
 impl Validate for LidarConfig {
     fn validate(&self) -> Result<(), FieldError> {
-        config::count_in_range("lidar.beams", self.beams, 1, MAX_BEAMS)?;
-        config::in_range("lidar.half_angle", self.half_angle, 0.0, std::f64::consts::PI)?;
-        config::in_range("lidar.min_range", self.min_range, 0.0, 1e3)?;
-        config::in_range("lidar.max_range", self.max_range, 1e-3, 1e4)?;
+        validate::count_in_range("lidar.beams", self.beams, 1, MAX_BEAMS)?;
+        validate::in_range("lidar.half_angle", self.half_angle, 0.0, std::f64::consts::PI)?;
+        validate::in_range("lidar.min_range", self.min_range, 0.0, 1e3)?;
+        validate::in_range("lidar.max_range", self.max_range, 1e-3, 1e4)?;
         if self.max_range <= self.min_range {
             return Err(FieldError::new(
                 "lidar.max_range",
@@ -54,7 +54,7 @@ impl Validate for LidarConfig {
                 format!("must be greater than lidar.min_range ({})", self.min_range),
             ));
         }
-        config::in_range("lidar.noise_std", self.noise_std, 0.0, 10.0)?;
+        validate::in_range("lidar.noise_std", self.noise_std, 0.0, 10.0)?;
         Ok(())
     }
 }

@@ -8,12 +8,15 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{self, Validate};
 use crate::error::FieldError;
-use crate::geometry::Point;
+use crate::sim::geometry::Point;
+use crate::validate::{self, Validate};
 
 /// Below this |w| (rad/s) the arc formula is replaced by its series, which avoids 0/0.
 const STRAIGHT_LINE_W: f64 = 1e-9;
+
+/// Length of a command, and of the policy's action: (v, w).
+pub const ACTION_DIM: usize = 2;
 
 /// A planar pose: position in metres (map frame) and heading in radians from the +x axis.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -72,10 +75,10 @@ impl Default for RobotConfig {
 
 impl Validate for RobotConfig {
     fn validate(&self) -> Result<(), FieldError> {
-        config::in_range("robot.radius", self.radius, 1e-3, 10.0)?;
-        config::in_range("robot.v_max", self.v_max, 1e-3, 100.0)?;
-        config::in_range("robot.w_max", self.w_max, 1e-3, 100.0)?;
-        config::in_range("robot.dt", self.dt, 1e-4, 10.0)?;
+        validate::in_range("robot.radius", self.radius, 1e-3, 10.0)?;
+        validate::in_range("robot.v_max", self.v_max, 1e-3, 100.0)?;
+        validate::in_range("robot.w_max", self.w_max, 1e-3, 100.0)?;
+        validate::in_range("robot.dt", self.dt, 1e-4, 10.0)?;
         Ok(())
     }
 }

@@ -12,7 +12,7 @@ use parry2d_f64::shape::{Ball, Compound, ConvexPolygon, Cuboid, Segment, SharedS
 use serde::{Deserialize, Serialize};
 
 use crate::error::FieldError;
-use crate::geometry::{CONTACT_TOLERANCE, Point, Real, Vector};
+use crate::sim::geometry::{CONTACT_TOLERANCE, Point, Real, Vector};
 
 /// Largest number of obstacles a world accepts; beyond it loading is refused rather than
 /// building a hierarchy that takes minutes and gigabytes.

@@ -6,6 +6,8 @@
 //! PNG files uses the Ubuntu Light font shipped by `epaint_default_fonts`, so no system fonts
 //! are needed.
 
+pub mod curves;
+
 use std::path::Path;
 use std::sync::Once;
 
@@ -13,8 +15,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::geometry::Point;
-use crate::world::{Obstacle, World};
+use crate::sim::geometry::Point;
+use crate::sim::world::{Obstacle, World};
 
 /// Pixels per metre of the drawing, capped by [`MAX_PANEL_PX`].
 const PX_PER_METRE: f64 = 48.0;

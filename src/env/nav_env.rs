@@ -6,11 +6,11 @@ use serde::{Deserialize, Serialize};
 
 use super::{CostGrid, DistanceField, EnvConfig, ProgressMetric, RewardConfig, StepFacts};
 use crate::error::Result;
-use crate::geometry::{Point, Real};
-use crate::lidar::Lidar;
 use crate::rng::StreamRng;
-use crate::robot::{DiffDrive, Pose, wrap_angle};
-use crate::world::World;
+use crate::sim::geometry::{Point, Real};
+use crate::sim::lidar::Lidar;
+use crate::sim::robot::{DiffDrive, Pose, wrap_angle};
+use crate::sim::world::World;
 
 /// Observation length for a lidar of `beams` beams: ranges, goal distance, goal angle,
 /// previous v and w.
@@ -286,9 +286,9 @@ impl NavEnv {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::lidar::LidarConfig;
-    use crate::robot::RobotConfig;
-    use crate::world::Obstacle;
+    use crate::sim::lidar::LidarConfig;
+    use crate::sim::robot::RobotConfig;
+    use crate::sim::world::Obstacle;
 
     fn env(world: World) -> NavEnv {
         env_with(world, RewardConfig::default())

@@ -14,35 +14,8 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{self, Validate};
-use crate::error::FieldError;
-use crate::geometry::{Point, Real};
-
-/// `[train.escape]`: when a robot counts as stuck and how long it escapes.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct EscapeConfig {
-    /// Steps the robot must stay within `distance` of one point to count as stuck (0 = off).
-    pub window: usize,
-    /// Radius of "in place", m.
-    pub distance: Real,
-    /// Steps the random action is held.
-    pub steps: usize,
-}
-
-impl Default for EscapeConfig {
-    fn default() -> Self {
-        Self { window: 0, distance: 0.1, steps: 30 }
-    }
-}
-
-impl Validate for EscapeConfig {
-    fn validate(&self) -> Result<(), FieldError> {
-        config::count_in_range("train.escape.window", self.window, 0, 1_000_000)?;
-        config::in_range("train.escape.distance", self.distance, 1e-6, 1e3)?;
-        config::count_in_range("train.escape.steps", self.steps, 1, 1_000_000)
-    }
-}
+pub use crate::config::EscapeConfig;
+use crate::sim::geometry::Point;
 
 /// One environment's escape bookkeeping (saved in checkpoints).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -121,6 +94,7 @@ impl Escape {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::geometry::Real;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 

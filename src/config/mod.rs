@@ -12,85 +12,29 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::drive::{DriveLimits, NavConfig, PursuitConfig};
 use crate::env::{EnvConfig, RewardConfig, ScenarioConfig};
 use crate::error::{Error, FieldError, Result};
-use crate::lidar::LidarConfig;
-use crate::nav::NavConfig;
+use crate::io::{MAX_CONFIG_FILE_BYTES, parse_toml_str, read_text_limited};
 use crate::planning::PlannerConfig;
 use crate::rl::config::AgentConfig;
-use crate::robot::RobotConfig;
-use crate::train::TrainConfig;
+use crate::rl::replay::{MAX_REPLAY_BYTES, replay_bytes};
+use crate::sim::lidar::LidarConfig;
+use crate::sim::robot::{ACTION_DIM, RobotConfig};
+use crate::validate::Validate;
 
-/// Largest replay buffer a config may ask for, bytes: it is allocated up front, and an
-/// allocation beyond the machine's memory would abort instead of failing with a message.
-pub const MAX_REPLAY_BYTES: u64 = 8 << 30;
+mod renamed;
+mod train;
 
-/// Largest experiment (or other TOML settings) file accepted, bytes (1 MiB; `configs/ddpg.toml`
-/// is about 6 KB). Checked before parsing, so a huge file or a device is refused without being
-/// loaded.
-pub const MAX_CONFIG_FILE_BYTES: u64 = 1 << 20;
-
-/// A configuration section that can check its own ranges and cross-field rules.
-pub trait Validate {
-    /// Returns the first problem found, with its full dotted key.
-    fn validate(&self) -> Result<(), FieldError>;
-}
-
-/// Fails unless `value` is finite and strictly positive.
-pub fn positive(key: &str, value: f64) -> Result<(), FieldError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(FieldError::new(key, value, "must be a finite number greater than 0"))
-    }
-}
-
-/// Fails unless `value` is finite and at least 0.
-pub fn non_negative(key: &str, value: f64) -> Result<(), FieldError> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(())
-    } else {
-        Err(FieldError::new(key, value, "must be a finite number of at least 0"))
-    }
-}
-
-/// Fails unless `lo <= value <= hi`.
-pub fn in_range(key: &str, value: f64, lo: f64, hi: f64) -> Result<(), FieldError> {
-    if value.is_finite() && (lo..=hi).contains(&value) {
-        Ok(())
-    } else {
-        Err(FieldError::new(key, value, format!("must be between {lo} and {hi}")))
-    }
-}
-
-/// Fails unless the integer `value` is within `lo..=hi`.
-pub fn count_in_range(key: &str, value: usize, lo: usize, hi: usize) -> Result<(), FieldError> {
-    if (lo..=hi).contains(&value) {
-        Ok(())
-    } else if value < lo {
-        Err(FieldError::new(key, value, format!("must be at least {lo}")))
-    } else {
-        Err(FieldError::new(key, value, format!("must be at most {hi}")))
-    }
-}
-
-/// Parses a TOML file into `T`, naming the file (and the line, from the TOML parser) on error.
-pub fn parse_toml_file<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
-    let text = crate::error::read_text_limited(path, MAX_CONFIG_FILE_BYTES, "settings file")?;
-    parse_toml_str(&text, path)
-}
-
-/// Parses TOML text that came from `path` (used for messages only).
-pub fn parse_toml_str<T: for<'de> Deserialize<'de>>(text: &str, path: &Path) -> Result<T> {
-    toml::from_str(text).map_err(|e| Error::parse(path, e.to_string().trim_end().to_string()))
-}
+pub use renamed::RENAMED_KEYS;
+pub use train::{EscapeConfig, TrainConfig};
 
 /// Resolves a path written inside a file relative to that file's directory.
 ///
 /// Absolute paths and the built-in map names (`fe`, `se`) are returned unchanged.
 pub fn resolve_relative(base_file: &Path, written: &str) -> PathBuf {
     let p = Path::new(written);
-    if p.is_absolute() || crate::maps::builtin_map(written).is_some() {
+    if p.is_absolute() || crate::sim::maps::builtin_map(written).is_some() {
         return p.to_path_buf();
     }
     match base_file.parent() {
@@ -146,10 +90,14 @@ pub struct ExperimentConfig {
     pub agent: AgentConfig,
     /// The training loop.
     pub train: TrainConfig,
-    /// The classical planners, path metrics and pure pursuit (`plan`, evaluation).
+    /// The classical planners and path metrics (`plan`, evaluation).
     pub planner: PlannerConfig,
-    /// Waypoint following by the policy and the limits of every evaluated drive (`eval`).
+    /// Waypoint following by the policy (`eval`'s PRM-DDPG).
     pub nav: NavConfig,
+    /// The limits every drive runs under, whatever its controller (`plan --drive`, `eval`).
+    pub drive: DriveLimits,
+    /// Pure pursuit, the controller of the PRM and RRT baselines.
+    pub pursuit: PursuitConfig,
 }
 
 impl Validate for ExperimentConfig {
@@ -164,8 +112,10 @@ impl Validate for ExperimentConfig {
         self.train.validate()?;
         self.planner.validate()?;
         self.nav.validate()?;
-        let obs_dim = crate::env::obs_dim(self.lidar.beams) as u64;
-        let replay_bytes = self.agent.buffer_capacity as u64 * (2 * obs_dim + 5) * 4;
+        self.drive.validate()?;
+        self.pursuit.validate()?;
+        let obs_dim = crate::env::obs_dim(self.lidar.beams);
+        let replay_bytes = replay_bytes(self.agent.buffer_capacity, obs_dim, ACTION_DIM).unwrap_or(u64::MAX);
         if replay_bytes > MAX_REPLAY_BYTES {
             return Err(FieldError::new(
                 "agent.buffer_capacity",
@@ -190,11 +140,33 @@ impl Validate for ExperimentConfig {
 }
 
 impl ExperimentConfig {
-    /// Reads, parses and validates an experiment file.
+    /// Reads, parses and validates an experiment file (see [`Self::load_with_warnings`]).
     pub fn load(path: &Path) -> Result<Self> {
-        let cfg: Self = parse_toml_file(path)?;
+        Self::load_with_warnings(path).map(|(cfg, _)| cfg)
+    }
+
+    /// Reads, parses and validates an experiment file; the warnings say which keys the file
+    /// gives under an old name ([`RENAMED_KEYS`]), for the command line to print.
+    pub fn load_with_warnings(path: &Path) -> Result<(Self, Vec<String>)> {
+        let text = read_text_limited(path, MAX_CONFIG_FILE_BYTES, "settings file")?;
+        let (cfg, warnings) = Self::parse(&text, path)?;
         cfg.validate().map_err(|e| e.in_file(path))?;
-        Ok(cfg)
+        Ok((cfg, warnings.into_iter().map(|w| format!("{}: {w}", path.display())).collect()))
+    }
+
+    /// Parses experiment TOML that came from `path` (for messages), moving renamed keys to
+    /// their new names first; does not validate. Text without old keys is parsed as it is, so
+    /// syntax errors keep their line numbers.
+    pub fn parse(text: &str, path: &Path) -> Result<(Self, Vec<String>)> {
+        let mut table: toml::Table = parse_toml_str(text, path)?;
+        let warnings = renamed::move_renamed(&mut table).map_err(|e| e.in_file(path))?;
+        if warnings.is_empty() {
+            return Ok((parse_toml_str(text, path)?, warnings));
+        }
+        let cfg = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| Error::parse(path, e.to_string().trim_end().to_string()))?;
+        Ok((cfg, warnings))
     }
 
     /// The train map paths, resolved relative to the config file `path`.

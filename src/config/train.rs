@@ -1,0 +1,121 @@
+//! `[train]` and `[train.escape]`: the training loop's sections.
+//!
+//! They live here, not beside the loop in [`crate::train`], because the loop sits above this
+//! module (it reads the whole experiment) while every other section sits below it; a section
+//! in `train` would make `config` and `train` import each other.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::FieldError;
+use crate::sim::geometry::Real;
+use crate::validate::{self, Validate};
+
+/// `[train]`: the loop's length, rhythm and outputs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Environments stepped together (one batched actor forward per step).
+    pub n_envs: usize,
+    /// Stop after this many environment steps (transitions, over all environments).
+    pub max_steps: u64,
+    /// Stop after this many finished episodes (0 = no limit).
+    pub max_episodes: u64,
+    /// Gradient updates per environment step (fractions accumulate: 0.5 = one every two).
+    pub updates_per_step: f64,
+    /// Environment steps before the first update (at least the batch size).
+    pub learning_starts: u64,
+    /// Environment steps between rows of `train.csv`.
+    pub log_interval: u64,
+    /// Environment steps between deterministic evaluations (0 = only at the end).
+    pub eval_interval: u64,
+    /// Scenarios of the fixed, seeded evaluation set (spread over the training maps).
+    pub eval_scenarios: usize,
+    /// Environment steps between checkpoints (one is always written at the end).
+    pub checkpoint_interval: u64,
+    /// Store the replay buffer in checkpoints (needed for an exact resume; large).
+    pub save_replay: bool,
+    /// Episodes in the moving window for mean reward and success rate.
+    pub window: usize,
+    /// Stop once the window's mean episode reward reaches this (MATLAB's AverageReward).
+    pub stop_mean_reward: Option<f64>,
+    /// Stop once a periodic evaluation's success rate reaches this fraction.
+    pub stop_success_rate: Option<f64>,
+    /// Escape exploration for robots that stay in place (`[train.escape]`, off by default).
+    pub escape: EscapeConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            n_envs: 8,
+            max_steps: 300_000,
+            max_episodes: 0,
+            updates_per_step: 1.0,
+            learning_starts: 2_000,
+            log_interval: 5_000,
+            eval_interval: 25_000,
+            eval_scenarios: 100,
+            checkpoint_interval: 50_000,
+            save_replay: true,
+            window: 50,
+            stop_mean_reward: None,
+            stop_success_rate: None,
+            escape: EscapeConfig::default(),
+        }
+    }
+}
+
+impl Validate for TrainConfig {
+    fn validate(&self) -> Result<(), FieldError> {
+        validate::count_in_range("train.n_envs", self.n_envs, 1, 4096)?;
+        if self.max_steps == 0 {
+            return Err(FieldError::new("train.max_steps", 0, "must be at least 1"));
+        }
+        validate::in_range("train.updates_per_step", self.updates_per_step, 0.0, 64.0)?;
+        for (key, v) in
+            [("train.log_interval", self.log_interval), ("train.checkpoint_interval", self.checkpoint_interval)]
+        {
+            if v == 0 {
+                return Err(FieldError::new(key, v, "must be at least 1"));
+            }
+        }
+        validate::count_in_range("train.eval_scenarios", self.eval_scenarios, 1, 100_000)?;
+        validate::count_in_range("train.window", self.window, 1, 1_000_000)?;
+        self.escape.validate()?;
+        if let Some(s) = self.stop_success_rate {
+            validate::in_range("train.stop_success_rate", s, 0.0, 1.0)?;
+        }
+        if let Some(r) = self.stop_mean_reward
+            && !r.is_finite()
+        {
+            return Err(FieldError::new("train.stop_mean_reward", r, "must be a finite number"));
+        }
+        Ok(())
+    }
+}
+
+/// `[train.escape]`: when a robot counts as stuck and how long it escapes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EscapeConfig {
+    /// Steps the robot must stay within `distance` of one point to count as stuck (0 = off).
+    pub window: usize,
+    /// Radius of "in place", m.
+    pub distance: Real,
+    /// Steps the random action is held.
+    pub steps: usize,
+}
+
+impl Default for EscapeConfig {
+    fn default() -> Self {
+        Self { window: 0, distance: 0.1, steps: 30 }
+    }
+}
+
+impl Validate for EscapeConfig {
+    fn validate(&self) -> Result<(), FieldError> {
+        validate::count_in_range("train.escape.window", self.window, 0, 1_000_000)?;
+        validate::in_range("train.escape.distance", self.distance, 1e-6, 1e3)?;
+        validate::count_in_range("train.escape.steps", self.steps, 1, 1_000_000)
+    }
+}

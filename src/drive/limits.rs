@@ -1,0 +1,64 @@
+//! `[drive]`: the limits every evaluated drive runs under, whatever its controller.
+//!
+//! Before this section the same three keys existed twice, in `[nav]` (read by `eval`) and in
+//! `[planner.pursuit]` (read by `plan`), and `eval` silently let the first override the
+//! second. The old keys are still accepted, with a warning ([`crate::config`] moves them here).
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::FieldError;
+use crate::sim::geometry::{Point, Real};
+use crate::validate::{self, Validate};
+
+/// The limits of a drive: when it has arrived, when it gives up, and when a controller turns
+/// in place instead of driving on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DriveLimits {
+    /// Arrival when the robot's centre is this close to the final goal, metres (default 0.2,
+    /// the paper's). Range 0.001 to 100.
+    pub goal_tolerance: Real,
+    /// Give up after this much simulated time, seconds (default 300: a 20 m x 15 m map's
+    /// paths take about a minute at 0.3 m/s). Range 0.1 to 100,000.
+    pub time_limit_s: Real,
+    /// Turn in place at the full rate while the point a controller aims at lies more than
+    /// this many degrees off the heading (default 90; 180 turns it off). For the policy the
+    /// observation's goal angle jumps from +1 to -1 directly behind the robot, and a policy
+    /// that sees its turn direction flip every step can freeze there; pure pursuit at 180
+    /// keeps MathWorks' behaviour of driving on at full speed while turning, which swings the
+    /// robot into obstacles beside a start that faces away from the path. Every method gets
+    /// the same rule, so none gets help the others lack. Range 0 to 180.
+    pub turn_in_place_deg: Real,
+}
+
+impl Default for DriveLimits {
+    fn default() -> Self {
+        Self { goal_tolerance: 0.2, time_limit_s: 300.0, turn_in_place_deg: 90.0 }
+    }
+}
+
+impl Validate for DriveLimits {
+    fn validate(&self) -> Result<(), FieldError> {
+        validate::in_range("drive.goal_tolerance", self.goal_tolerance, 1e-3, 100.0)?;
+        validate::in_range("drive.time_limit_s", self.time_limit_s, 0.1, 100_000.0)?;
+        validate::in_range("drive.turn_in_place_deg", self.turn_in_place_deg, 0.0, 180.0)?;
+        Ok(())
+    }
+}
+
+impl DriveLimits {
+    /// Control steps of `dt` seconds that fit the time limit (rounded up).
+    pub fn max_steps(&self, dt: Real) -> usize {
+        (self.time_limit_s / dt).ceil() as usize
+    }
+
+    /// Whether a robot at `position` has arrived at `goal`.
+    pub fn arrived(&self, position: &Point, goal: &Point) -> bool {
+        (position - goal).norm() <= self.goal_tolerance
+    }
+
+    /// Whether a controller whose target lies `off` radians off the heading turns in place.
+    pub fn turns_in_place(&self, off: Real) -> bool {
+        self.turn_in_place_deg < 180.0 && off.abs() > self.turn_in_place_deg.to_radians()
+    }
+}

@@ -1,0 +1,249 @@
+//! The data of an evaluation: the methods, a run's outcome and metrics, cases, the plan of
+//! what runs, and the finished evaluation.
+
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use super::report::{Report, Timing};
+use crate::drive::{Drive, DriveOutcome};
+use crate::error::{Error, Result};
+use crate::planning::{PlanStatus, Planned, PlannerKind};
+use crate::sim::geometry::{Point, Real};
+use crate::sim::robot::Pose;
+use crate::sim::world::{Obstacle, World};
+
+/// An evaluated navigation method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Method {
+    /// PRM waypoints driven by the policy (the paper's method).
+    #[serde(rename = "prm-ddpg")]
+    PrmDdpg,
+    /// PRM path driven by pure pursuit.
+    #[serde(rename = "prm")]
+    Prm,
+    /// RRT path driven by pure pursuit.
+    #[serde(rename = "rrt")]
+    Rrt,
+    /// The policy alone, given the final goal.
+    #[serde(rename = "ddpg")]
+    Ddpg,
+}
+
+impl Method {
+    /// All methods, in the order tables list them (the paper's Table I order, then DDPG).
+    pub const ALL: [Method; 4] = [Method::PrmDdpg, Method::Prm, Method::Rrt, Method::Ddpg];
+
+    /// Command-line and file name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::PrmDdpg => "prm-ddpg",
+            Method::Prm => "prm",
+            Method::Rrt => "rrt",
+            Method::Ddpg => "ddpg",
+        }
+    }
+
+    /// Name in tables and figures.
+    pub fn label(self) -> &'static str {
+        match self {
+            Method::PrmDdpg => "PRM-DDPG",
+            Method::Prm => "PRM",
+            Method::Rrt => "RRT",
+            Method::Ddpg => "DDPG",
+        }
+    }
+
+    /// Whether the method drives with the learned policy.
+    pub fn uses_policy(self) -> bool {
+        matches!(self, Method::PrmDdpg | Method::Ddpg)
+    }
+
+    /// The global planner the method starts with, if any.
+    pub fn planner(self) -> Option<PlannerKind> {
+        match self {
+            Method::PrmDdpg | Method::Prm => Some(PlannerKind::Prm),
+            Method::Rrt => Some(PlannerKind::Rrt),
+            Method::Ddpg => None,
+        }
+    }
+
+    /// Parses a comma-separated list (`prm,rrt,prm-ddpg,ddpg`), keeping table order and
+    /// dropping repeats.
+    pub fn parse_list(text: &str) -> Result<Vec<Method>> {
+        let mut wanted = Vec::new();
+        for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+            wanted.push(part.parse::<Method>().map_err(Error::Usage)?);
+        }
+        if wanted.is_empty() {
+            return Err(Error::Usage(format!("--methods {text:?}: name at least one of {}", Self::names())));
+        }
+        Ok(Method::ALL.into_iter().filter(|m| wanted.contains(m)).collect())
+    }
+
+    pub(super) fn names() -> String {
+        Method::ALL.iter().map(|m| m.name()).collect::<Vec<_>>().join(", ")
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name().eq_ignore_ascii_case(s))
+            .ok_or_else(|| format!("unknown method {s:?}: use one of {}", Method::names()))
+    }
+}
+
+/// How one run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunOutcome {
+    /// Arrived within the goal tolerance without touching anything.
+    Success,
+    /// The robot's disc touched an obstacle or the border.
+    Collision,
+    /// The time limit passed first.
+    Timeout,
+    /// The global planner found no path, so nothing was driven.
+    NoPlan,
+}
+
+impl RunOutcome {
+    /// Lower-case name, as in the JSON.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RunOutcome::Success => "success",
+            RunOutcome::Collision => "collision",
+            RunOutcome::Timeout => "timeout",
+            RunOutcome::NoPlan => "no_plan",
+        }
+    }
+
+    pub(super) fn of(drive: &Drive) -> Self {
+        match drive.outcome {
+            DriveOutcome::Arrived => RunOutcome::Success,
+            DriveOutcome::Collided => RunOutcome::Collision,
+            DriveOutcome::TimedOut => RunOutcome::Timeout,
+        }
+    }
+}
+
+/// The metrics of one run: what a row of the paper's Table I reports, and more.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunRecord {
+    /// The method.
+    pub method: Method,
+    /// Index of the case (start, goal, unseen obstacles) in the report.
+    pub case: usize,
+    /// Index of the planner seed within the case.
+    pub run: usize,
+    /// How it ended.
+    pub outcome: RunOutcome,
+    /// Distance driven, metres.
+    pub driven_length: Real,
+    /// Simulated time driven, seconds (the arrival time when the outcome is success).
+    pub time_s: Real,
+    /// Corners of the driven trajectory (the shared definition, `[planner.corners]`).
+    pub corners: usize,
+    /// Smallest gap between the robot's disc and any obstacle or wall along the trajectory,
+    /// metres (0 when it collided).
+    pub min_clearance: Real,
+    /// Driven length over the case's shortest collision-free path, on success.
+    pub length_ratio: Option<Real>,
+    /// The global planner's outcome, for planned methods.
+    pub plan_status: Option<PlanStatus>,
+    /// The planned path's length, metres.
+    pub planned_length: Option<Real>,
+    /// Waypoints handed to the policy (PRM-DDPG) or path vertices (pure pursuit).
+    pub waypoints: Option<usize>,
+    /// Waypoint switches made by PRM-DDPG.
+    pub switches: Option<usize>,
+    /// Steps the follower turned in place instead of asking the policy (`nav.turn_in_place_deg`).
+    pub turn_steps: Option<usize>,
+    /// Planner wall-clock time, seconds (roadmap build included). Not part of the
+    /// deterministic report: written to `timing.json`.
+    #[serde(skip)]
+    pub planning_time_s: Option<Real>,
+}
+
+/// One run with what a figure of it needs.
+#[derive(Debug, Clone)]
+pub struct Run {
+    /// Its metrics.
+    pub record: RunRecord,
+    /// The global plan, with the roadmap or tree.
+    pub planned: Option<Arc<Planned>>,
+    /// Poses driven, from the start.
+    pub trajectory: Vec<Pose>,
+}
+
+/// The poses one run drove (`trajectories.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Trajectory {
+    /// The method.
+    pub method: Method,
+    /// The case.
+    pub case: usize,
+    /// The planner seed within the case.
+    pub run: usize,
+    /// Poses from the start, one per control period.
+    pub poses: Vec<Pose>,
+}
+
+/// One start-goal pair and the world driven there.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Case {
+    /// Start pose (for the paper's query: heading along the shortest path's first segment).
+    pub start: Pose,
+    /// Goal position.
+    pub goal: Point,
+    /// Obstacles in the driven world that the planners' map lacks.
+    pub unseen: Vec<Obstacle>,
+    /// Length of the shortest collision-free path in the driven world, metres.
+    pub reference_length: Real,
+    /// That path's vertices.
+    pub reference_path: Vec<Point>,
+}
+
+/// What an evaluation runs.
+#[derive(Debug, Clone)]
+pub struct EvalPlan {
+    /// Methods, in table order.
+    pub methods: Vec<Method>,
+    /// Master seed of the planners, scenarios and unseen obstacles.
+    pub seed: u64,
+    /// Planner seeds per case (the policy alone is deterministic and runs once).
+    pub runs: usize,
+    /// Unseen obstacles per case.
+    pub unseen: usize,
+    /// What the figure and `paths.json` show: this case of the scenarios, or this run (planner
+    /// seed) of the query.
+    pub show: usize,
+}
+
+/// A finished evaluation: the deterministic report, the wall-clock timings, and one run of
+/// each method (see [`EvalPlan::show`]), for the figure.
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    /// Tables and per-run records.
+    pub report: Report,
+    /// Planner wall-clock times.
+    pub timing: Vec<Timing>,
+    /// The shown run of each method.
+    pub shown: Vec<Run>,
+    /// Index of the case they ran on.
+    pub shown_case: usize,
+    /// Every run's trajectory, in the order of `report.records`.
+    pub trajectories: Vec<Trajectory>,
+    /// The map the planners used.
+    pub known: Arc<World>,
+}

@@ -1,0 +1,61 @@
+//! Bounded file input and crash-safe output: the leaf every layer reads and writes through.
+//!
+//! - text files read with a size limit ([`read_text_limited`]), so a huge file or a device
+//!   is refused without being loaded, and TOML parsed with the file named in the error;
+//! - [`write_atomic`]: a crash leaves the old file or the new one;
+//! - [`Bundle`]: the checksummed container of checkpoints and policy files;
+//! - [`crc32`], the checksum both use.
+
+mod atomic;
+mod bundle;
+mod crc;
+
+use std::path::Path;
+
+use serde::Deserialize;
+
+use crate::error::{Error, Result};
+
+pub use atomic::{remove_stale_temp_files, write_atomic};
+pub use bundle::{BUNDLE_VERSION, Bundle, MAX_BUNDLE_BYTES};
+pub use crc::crc32;
+
+/// Largest experiment (or other TOML settings) file accepted, bytes (1 MiB; `configs/ddpg.toml`
+/// is about 6 KB). Checked before parsing, so a huge file or a device is refused without being
+/// loaded.
+pub const MAX_CONFIG_FILE_BYTES: u64 = 1 << 20;
+
+/// Reads a whole text file, naming it in the error.
+pub fn read_text(path: &Path) -> Result<String> {
+    std::fs::read_to_string(path).map_err(|e| Error::io(path, "cannot read", e))
+}
+
+/// Reads a text file of at most `limit` bytes, naming it in the error. Reads no more than
+/// `limit + 1` bytes, so a huge file (or a device such as `/dev/zero`) is refused without
+/// being loaded; `what` names the kind of file in the message (`map file`, ...).
+pub fn read_text_limited(path: &Path, limit: u64, what: &str) -> Result<String> {
+    use std::io::Read;
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, "cannot read", e))?;
+    let mut bytes = Vec::new();
+    file.take(limit.saturating_add(1)).read_to_end(&mut bytes).map_err(|e| Error::io(path, "cannot read", e))?;
+    if bytes.len() as u64 > limit {
+        return Err(Error::parse(path, format!("the file is larger than {limit} bytes, the limit for a {what}")));
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        Error::parse(
+            path,
+            format!("the file is not UTF-8 text (invalid byte at offset {})", e.utf8_error().valid_up_to()),
+        )
+    })
+}
+
+/// Parses a TOML file into `T`, naming the file (and the line, from the TOML parser) on error.
+pub fn parse_toml_file<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
+    let text = read_text_limited(path, MAX_CONFIG_FILE_BYTES, "settings file")?;
+    parse_toml_str(&text, path)
+}
+
+/// Parses TOML text that came from `path` (used for messages only).
+pub fn parse_toml_str<T: for<'de> Deserialize<'de>>(text: &str, path: &Path) -> Result<T> {
+    toml::from_str(text).map_err(|e| Error::parse(path, e.to_string().trim_end().to_string()))
+}

@@ -1,0 +1,379 @@
+//! The training loop, top to bottom: collect, store, update, log, evaluate, checkpoint.
+//!
+//! A run lives in one directory:
+//!
+//! | file | content |
+//! |---|---|
+//! | `config.toml` | the resolved experiment config |
+//! | `checkpoint.bin` | everything an exact resume needs (see below), written atomically |
+//! | `best.bin` | the best policy by periodic evaluation |
+//! | `episodes.csv`, `train.csv`, `eval.csv` | the logs ([`crate::run_dir`] names their columns) |
+//!
+//! The checkpoint is one [`Bundle`]: the agent's parts (actor, critics, targets, both Adam
+//! states), `train.state` (counters, every RNG, the exploration noise, the environments'
+//! episodes in progress, the episode window), `train.config` (the config it was trained with)
+//! and, unless `train.save_replay = false`, `train.replay` (the replay buffer). Resuming from it
+//! continues bit for bit: N steps then a resume to N + M gives the same weights as N + M in
+//! one go.
+//!
+//! The module's files follow the loop's seams: this file holds [`train`] and the loop itself,
+//! read top to bottom; `state` the trainer's state, a fresh start and a resume; `logs` the CSV
+//! logs; `faults` the test-only fault injection, kept out of the loop's reading path; `escape`
+//! the escape exploration.
+
+pub mod escape;
+mod faults;
+mod logs;
+mod state;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::config::ExperimentConfig;
+use crate::env::{EpisodeSummary, Outcome, StepResult};
+use crate::error::{Error, Result};
+use crate::experiment::{EvalPoint, evaluate, load_train_worlds, write_policy};
+use crate::io::write_atomic;
+use crate::rl::ACTION_DIM;
+use crate::rl::replay::{Batch, Transition};
+use crate::run_dir::{BEST_FILE, FINAL_EVAL_FILE};
+use crate::validate::Validate;
+use faults::Fault;
+use logs::{Interval, Logs};
+use state::Trainer;
+
+pub use escape::EscapeConfig;
+pub use state::TRAIN_STATE_VERSION;
+
+/// Why a run stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// `train.max_steps` reached.
+    MaxSteps,
+    /// `train.max_episodes` reached.
+    MaxEpisodes,
+    /// `train.stop_mean_reward` reached.
+    MeanReward,
+    /// `train.stop_success_rate` reached.
+    SuccessRate,
+}
+
+/// Summary of a finished (or stopped) run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainSummary {
+    /// Environment steps done.
+    pub steps: u64,
+    /// Episodes finished.
+    pub episodes: u64,
+    /// Gradient updates done.
+    pub updates: u64,
+    /// Why it stopped.
+    pub reason: StopReason,
+    /// The evaluation at the end of the run.
+    pub last_eval: Option<EvalPoint>,
+    /// Wall-clock seconds of this invocation.
+    pub seconds: f64,
+}
+
+/// Options of one invocation that are not part of the experiment.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Run directory.
+    pub out: PathBuf,
+    /// Continue the run in `out` from its checkpoint.
+    pub resume: bool,
+    /// No progress bar.
+    pub quiet: bool,
+}
+
+/// Trains as configured, writing into `opts.out`; see the module docs.
+pub fn train(cfg: ExperimentConfig, config_path: &Path, opts: &RunOptions) -> Result<TrainSummary> {
+    cfg.validate().map_err(|e| e.in_file(config_path))?;
+    let worlds = load_train_worlds(&cfg, config_path)?;
+    let mut trainer =
+        if opts.resume { Trainer::resume(cfg, worlds, &opts.out)? } else { Trainer::fresh(cfg, worlds, &opts.out)? };
+    trainer.run(opts.quiet)
+}
+
+impl Trainer {
+    pub(super) fn run(&mut self, quiet: bool) -> Result<TrainSummary> {
+        let started = Instant::now();
+        let tc = self.cfg.train.clone();
+        let n = tc.n_envs;
+        let d = self.envs.obs_dim();
+        let bar = progress_bar(quiet, tc.max_steps, self.state.steps);
+        let mut logs = Logs::open(&self.out)?;
+        let mut obs = vec![0.0f32; n * d];
+        let mut actions = vec![0.0f32; n * ACTION_DIM];
+        let mut noise_buf = [0.0f32; ACTION_DIM];
+        let mut results: Vec<StepResult> = Vec::with_capacity(n);
+        let mut finished: Vec<EpisodeSummary> = Vec::with_capacity(n);
+        let mut batch = Batch::default();
+        let mut interval = std::mem::take(&mut self.state.interval);
+        let mut last_log = (Instant::now(), self.state.steps);
+        let reason = loop {
+            // Stop?
+            if let Some(r) = self.stop_reason() {
+                break r;
+            }
+            // Collect: one batched actor forward for all environments, plus exploration.
+            obs.copy_from_slice(self.envs.observations());
+            if self.fault_due(Fault::Observation) {
+                obs[0] = f32::INFINITY;
+            }
+            if let Some(k) = obs.iter().position(|v| !v.is_finite()) {
+                let e = Error::Numerical(format!("observation value {} of environment {} is {}", k % d, k / d, obs[k]));
+                return Err(self.stopped(e));
+            }
+            if self.state.steps < self.cfg.agent.warmup_steps as u64 {
+                for a in actions.iter_mut() {
+                    *a = self.state.explore_rng.random_range(-1.0f32..=1.0);
+                }
+            } else {
+                if self.fault_due(Fault::WeightsBeforeAct) {
+                    self.poison_weights();
+                }
+                actions.copy_from_slice(&self.agent.act(&obs, n)?);
+                if actions.iter().any(|a| !a.is_finite()) {
+                    let e = Error::Numerical(
+                        "the actor's output is not finite (its weights hold NaN or infinity)".to_string(),
+                    );
+                    return Err(self.stopped(e));
+                }
+                for i in 0..n {
+                    self.noise.sample(i, &mut self.state.explore_rng, &mut noise_buf);
+                    for k in 0..ACTION_DIM {
+                        let a = &mut actions[i * ACTION_DIM + k];
+                        *a = (*a + noise_buf[k]).clamp(-1.0, 1.0);
+                    }
+                    if let Some(held) = self.escape.action(i) {
+                        actions[i * ACTION_DIM..(i + 1) * ACTION_DIM].copy_from_slice(&held);
+                    }
+                }
+            }
+            self.envs.step(&actions, &mut results, &mut finished)?;
+            if self.escape.enabled() {
+                for (i, env) in self.envs.envs().iter().enumerate() {
+                    let new_episode = finished.iter().any(|f| f.env == i);
+                    self.escape.after_step(i, env.pose().position(), new_episode, &mut self.state.explore_rng);
+                }
+            }
+            // Store.
+            let next = self.envs.next_observations();
+            for (i, r) in results.iter().enumerate() {
+                self.replay.push(&Transition {
+                    obs: &obs[i * d..(i + 1) * d],
+                    action: &actions[i * ACTION_DIM..(i + 1) * ACTION_DIM],
+                    reward: r.reward as f32,
+                    next_obs: &next[i * d..(i + 1) * d],
+                    terminated: r.terminated,
+                    truncated: r.truncated,
+                })?;
+            }
+            self.state.steps += n as u64;
+            for ep in &finished {
+                self.noise.reset(ep.env);
+                self.state.episodes += 1;
+                self.state.window.push_back((ep.reward, ep.outcome == Outcome::Goal));
+                while self.state.window.len() > tc.window {
+                    self.state.window.pop_front();
+                }
+                logs.episode(self.state.episodes, self.state.steps, ep, self.window_mean())?;
+            }
+            // Update.
+            if self.state.steps >= tc.learning_starts {
+                self.state.update_credit += n as f64 * tc.updates_per_step;
+                while self.state.update_credit >= 1.0 {
+                    self.state.update_credit -= 1.0;
+                    self.replay.sample_into(&mut self.state.replay_rng, self.cfg.agent.batch_size, &mut batch)?;
+                    if self.fault_due(Fault::Loss) {
+                        batch.reward[0] = f32::NAN;
+                    }
+                    let s = self.agent.update(&batch).map_err(|e| self.stopped(e))?;
+                    interval.add(s.critic_loss, s.actor_loss, s.mean_q);
+                }
+            }
+            // Log.
+            let steps = self.state.steps;
+            if crossed(steps, n as u64, tc.log_interval) {
+                let now = Instant::now();
+                let rate = (steps - last_log.1) as f64 / now.duration_since(last_log.0).as_secs_f64().max(1e-9);
+                last_log = (now, steps);
+                logs.interval(steps, self.agent.updates(), &interval, self.noise.std(), rate)?;
+                interval = Interval::default();
+            }
+            // Evaluate.
+            if tc.eval_interval > 0 && crossed(steps, n as u64, tc.eval_interval) {
+                let e = evaluate(&self.agent, &self.cfg, &self.worlds, &self.eval_set, steps)?;
+                logs.eval(&e)?;
+                self.record_eval(e).map_err(|e| self.stopped(e))?;
+            }
+            // Checkpoint.
+            if crossed(steps, n as u64, tc.checkpoint_interval) {
+                logs.flush()?;
+                self.state.interval = interval.clone();
+                if self.fault_due(Fault::WeightsBeforeCheckpoint) {
+                    self.poison_weights();
+                }
+                self.checkpoint().map_err(|e| self.stopped(e))?;
+            }
+            bar.set_position(steps.min(tc.max_steps));
+            bar.set_message(self.bar_message());
+        };
+        logs.flush()?;
+        self.state.interval = interval;
+        self.checkpoint().map_err(|e| self.stopped(e))?;
+        // The final evaluation, where the loop did not just run one, stays out of the
+        // resumable state and of eval.csv, so that stopping here and resuming later gives the
+        // same run as never stopping. It goes to final_eval.json, and to best.bin when the run
+        // has none yet.
+        let final_eval = match self.state.last_eval {
+            Some(e) if e.step == self.state.steps => e,
+            _ => {
+                let e = evaluate(&self.agent, &self.cfg, &self.worlds, &self.eval_set, self.state.steps)?;
+                if !self.out.join(BEST_FILE).exists() {
+                    write_policy(&self.agent, &self.cfg, &e, &self.out.join(BEST_FILE)).map_err(|e| self.stopped(e))?;
+                }
+                e
+            }
+        };
+        let json = serde_json::to_vec_pretty(&final_eval)
+            .map_err(|e| Error::internal(format!("cannot serialise the evaluation: {e}")))?;
+        write_atomic(&self.out.join(FINAL_EVAL_FILE), &json)?;
+        bar.finish_and_clear();
+        Ok(TrainSummary {
+            steps: self.state.steps,
+            episodes: self.state.episodes,
+            updates: self.agent.updates(),
+            reason,
+            last_eval: Some(final_eval),
+            seconds: started.elapsed().as_secs_f64(),
+        })
+    }
+}
+
+/// Whether the step counter crossed a multiple of `every` in the last increment of `n`.
+fn crossed(steps: u64, n: u64, every: u64) -> bool {
+    steps / every != (steps - n) / every
+}
+
+fn progress_bar(quiet: bool, len: u64, pos: u64) -> indicatif::ProgressBar {
+    if quiet {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(len);
+    let style = indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} steps | {msg} | {per_sec} | ETA {eta}")
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
+    bar.set_style(style);
+    bar.set_position(pos);
+    bar
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::TrainConfig;
+    use crate::io::Bundle;
+    use crate::rl::ddpg::Agent;
+    use crate::run_dir::CHECKPOINT_FILE;
+
+    /// A small experiment on an empty 10 m x 10 m map in `dir`: checkpoints every 400 steps.
+    fn small(dir: &Path) -> (ExperimentConfig, PathBuf) {
+        std::fs::write(dir.join("open.toml"), "name = \"open\"\nwidth = 10.0\nheight = 10.0\n").unwrap();
+        let path = dir.join("exp.toml");
+        let text = r#"
+seed = 7
+[map]
+train = ["open.toml"]
+[scenario]
+min_distance = 1.0
+max_distance = 4.0
+[env]
+max_steps = 200
+[agent]
+batch_size = 32
+buffer_capacity = 5000
+warmup_steps = 200
+[train]
+n_envs = 4
+max_steps = 1200
+learning_starts = 200
+log_interval = 400
+eval_interval = 0
+eval_scenarios = 4
+checkpoint_interval = 400
+"#;
+        std::fs::write(&path, text).unwrap();
+        (ExperimentConfig::load(&path).unwrap(), path)
+    }
+
+    fn run_with(cfg: &ExperimentConfig, path: &Path, out: &Path, fault: Option<(Fault, u64)>) -> Result<TrainSummary> {
+        let worlds = load_train_worlds(cfg, path)?;
+        let mut t = Trainer::fresh(cfg.clone(), worlds, out)?;
+        t.fault = fault;
+        t.run(true)
+    }
+
+    /// Every part of the checkpoint in `dir` but the config copy (its max_steps may differ).
+    fn parts(dir: &Path) -> Vec<(String, Vec<u8>)> {
+        let b = Bundle::read(&dir.join(CHECKPOINT_FILE)).unwrap();
+        b.names()
+            .into_iter()
+            .filter(|n| *n != "train.config")
+            .map(|n| (n.to_string(), b.get(n).unwrap().to_vec()))
+            .collect()
+    }
+
+    #[test]
+    fn numerical_faults_stop_training_and_keep_the_last_good_checkpoint() {
+        let dir = tempfile::tempdir().unwrap();
+        let (cfg, path) = small(dir.path());
+        // The good state at step 400, where every faulty run below wrote its last checkpoint.
+        let good = dir.path().join("good");
+        run_with(
+            &ExperimentConfig { train: TrainConfig { max_steps: 400, ..cfg.train.clone() }, ..cfg.clone() },
+            &path,
+            &good,
+            None,
+        )
+        .unwrap();
+        let cases = [
+            (Fault::Observation, 500, "observation value 0 of environment 0 is inf"),
+            (Fault::Loss, 500, "critic loss is NaN"),
+            (Fault::WeightsBeforeAct, 500, "the actor's output is not finite"),
+            (Fault::WeightsBeforeCheckpoint, 500, "`agent.actor` holds a weight that is NaN"),
+        ];
+        for (fault, at, needle) in cases {
+            let out = dir.path().join(format!("{fault:?}"));
+            let err = run_with(&cfg, &path, &out, Some((fault, at))).unwrap_err();
+            let msg = err.to_string();
+            assert!(matches!(err, Error::Numerical(_)), "{fault:?}: {msg}");
+            let kept = format!("the last checkpoint, {}, is kept", out.join(CHECKPOINT_FILE).display());
+            assert!(msg.contains(needle) && msg.contains(&kept), "{fault:?}: {msg}");
+            let stopped_at = if fault == Fault::WeightsBeforeCheckpoint { 800 } else { 500 };
+            assert!(msg.contains(&format!("training stopped at step {stopped_at} without saving")), "{fault:?}: {msg}");
+            // The checkpoint on disk is the step-400 one, byte for byte, and no partial file is left.
+            assert!(parts(&out) == parts(&good), "{fault:?}: the checkpoint changed");
+            let names: Vec<String> = std::fs::read_dir(&out)
+                .unwrap()
+                .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .collect();
+            assert!(names.iter().all(|n| !n.contains(".tmp-")), "{fault:?}: {names:?}");
+            assert!(!names.iter().any(|n| n == BEST_FILE), "{fault:?}: a policy was written: {names:?}");
+        }
+        // Before the first checkpoint the message says that nothing was saved.
+        let out = dir.path().join("early");
+        let msg = run_with(&cfg, &path, &out, Some((Fault::Loss, 0))).unwrap_err().to_string();
+        assert!(msg.contains("critic loss is NaN") && msg.contains("had not written a checkpoint yet"), "{msg}");
+        // The kept checkpoint resumes (no fault now) to the end of the run.
+        let out = dir.path().join("WeightsBeforeCheckpoint");
+        let worlds = load_train_worlds(&cfg, &path).unwrap();
+        let summary = Trainer::resume(cfg.clone(), worlds, &out).unwrap().run(true).unwrap();
+        assert_eq!(summary.steps, 1200);
+        Agent::load(&out.join(BEST_FILE), 11, &cfg.agent).unwrap().check_finite().unwrap();
+    }
+}

@@ -1,0 +1,336 @@
+//! The trainer's state: what a checkpoint holds besides the agent, a fresh start, an exact
+//! resume, and the bookkeeping of evaluations and stopping.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use super::logs::{Interval, truncate_logs};
+use super::{
+    StopReason,
+    escape::{Escape, EscapeSlot},
+};
+use crate::config::ExperimentConfig;
+use crate::env::{Scenario, VecEnv, VecEnvState};
+use crate::error::{Error, Result};
+use crate::experiment::{
+    EvalPoint, config_from_bundle, config_to_toml, eval_scenarios, map_fingerprints, write_policy,
+};
+use crate::io::{Bundle, remove_stale_temp_files, write_atomic};
+use crate::rl::ACTION_DIM;
+use crate::rl::ddpg::Agent;
+use crate::rl::noise::{ActionNoise, NoiseState};
+use crate::rl::replay::ReplayBuffer;
+use crate::rng::{self, StreamRng};
+use crate::run_dir::{BEST_FILE, CHECKPOINT_FILE, CONFIG_FILE, LOGS};
+use crate::sim::lidar::Lidar;
+use crate::sim::robot::DiffDrive;
+use crate::sim::world::World;
+
+/// Version of the trainer's own checkpoint parts (`train.state`).
+pub const TRAIN_STATE_VERSION: u32 = 1;
+
+/// Counters and random streams: everything of the trainer, besides agent, buffer, noise
+/// and environments, that an exact resume needs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(super) struct TrainState {
+    pub(super) version: u32,
+    pub(super) steps: u64,
+    pub(super) episodes: u64,
+    pub(super) update_credit: f64,
+    pub(super) explore_rng: StreamRng,
+    pub(super) replay_rng: StreamRng,
+    pub(super) noise: NoiseState,
+    pub(super) envs: VecEnvState,
+    /// Escape exploration per environment (absent in checkpoints of older builds).
+    #[serde(default)]
+    pub(super) escape: Vec<EscapeSlot>,
+    pub(super) window: VecDeque<(f64, bool)>,
+    pub(super) last_eval: Option<EvalPoint>,
+    pub(super) best_eval: Option<EvalPoint>,
+    /// Loss sums of the logging interval in progress.
+    pub(super) interval: Interval,
+    /// A fingerprint of each training map, so a resume on edited maps is refused.
+    pub(super) maps: Vec<u32>,
+}
+
+/// The first key whose value differs between two configs (dotted), ignoring the keys a
+/// resume may change: the stopping criteria.
+fn first_difference(a: &toml::Value, b: &toml::Value, prefix: &str) -> Option<String> {
+    const RESUMABLE: [&str; 4] =
+        ["train.max_steps", "train.max_episodes", "train.stop_mean_reward", "train.stop_success_rate"];
+    if RESUMABLE.contains(&prefix) {
+        return None;
+    }
+    match (a, b) {
+        (toml::Value::Table(x), toml::Value::Table(y)) => {
+            let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+            keys.into_iter().find_map(|k| {
+                let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                match (x.get(k), y.get(k)) {
+                    (Some(p), Some(q)) => first_difference(p, q, &key),
+                    _ if RESUMABLE.contains(&key.as_str()) => None,
+                    _ => Some(key),
+                }
+            })
+        }
+        _ if a == b => None,
+        _ => Some(prefix.to_string()),
+    }
+}
+
+/// Everything the loop mutates.
+pub(super) struct Trainer {
+    pub(super) cfg: ExperimentConfig,
+    pub(super) worlds: Vec<Arc<World>>,
+    pub(super) agent: Agent,
+    pub(super) replay: ReplayBuffer,
+    pub(super) noise: ActionNoise,
+    pub(super) escape: Escape,
+    pub(super) envs: VecEnv,
+    pub(super) state: TrainState,
+    pub(super) eval_set: Vec<(usize, Scenario)>,
+    pub(super) out: PathBuf,
+    /// Test builds only: a fault to inject and the step from which it is due.
+    #[cfg(test)]
+    pub(super) fault: Option<(super::faults::Fault, u64)>,
+}
+
+impl Trainer {
+    pub(super) fn fresh(cfg: ExperimentConfig, worlds: Vec<Arc<World>>, out: &Path) -> Result<Self> {
+        if out.join(CHECKPOINT_FILE).exists() {
+            return Err(Error::Usage(format!(
+                "{} already holds a run: pass --resume {} to continue it, or choose another --out",
+                out.display(),
+                out.display()
+            )));
+        }
+        let seed = cfg.seed;
+        let obs_dim = crate::env::obs_dim(cfg.lidar.beams);
+        let agent = Agent::new(obs_dim, &cfg.agent, rng::derive_seed(seed, "agent", 0))?;
+        let replay = ReplayBuffer::new(cfg.agent.buffer_capacity, obs_dim, ACTION_DIM)?;
+        let noise = ActionNoise::new(&cfg.agent.noise, cfg.train.n_envs, ACTION_DIM);
+        let envs = Self::make_envs(&cfg, &worlds)?;
+        let escape = Escape::new(&cfg.train.escape, &envs.positions());
+        let eval_set = eval_scenarios(&cfg, &worlds)?;
+        // Created (with its parents) only after everything that can fail on the config and the
+        // maps has succeeded, so a refused run leaves no empty directory behind.
+        std::fs::create_dir_all(out).map_err(|e| Error::io(out, "cannot create run directory", e))?;
+        remove_stale_temp_files(out);
+        let state = TrainState {
+            version: TRAIN_STATE_VERSION,
+            steps: 0,
+            episodes: 0,
+            update_credit: 0.0,
+            explore_rng: rng::stream(seed, "exploration", 0),
+            replay_rng: rng::stream(seed, "replay", 0),
+            noise: noise.state().clone(),
+            envs: envs.state(),
+            escape: escape.slots().to_vec(),
+            window: VecDeque::new(),
+            last_eval: None,
+            best_eval: None,
+            interval: Interval::default(),
+            maps: map_fingerprints(&worlds),
+        };
+        write_atomic(&out.join(CONFIG_FILE), config_to_toml(&cfg)?.as_bytes())?;
+        for log in LOGS {
+            write_atomic(&out.join(log.name), format!("{}\n", log.header()).as_bytes())?;
+        }
+        Ok(Self {
+            cfg,
+            worlds,
+            agent,
+            replay,
+            noise,
+            escape,
+            envs,
+            state,
+            eval_set,
+            out: out.to_path_buf(),
+            #[cfg(test)]
+            fault: None,
+        })
+    }
+
+    fn make_envs(cfg: &ExperimentConfig, worlds: &[Arc<World>]) -> Result<VecEnv> {
+        VecEnv::new(
+            worlds.to_vec(),
+            DiffDrive::new(cfg.robot.clone()),
+            Lidar::new(cfg.lidar.clone()),
+            cfg.env.clone(),
+            cfg.reward.clone(),
+            cfg.scenario.clone(),
+            cfg.train.n_envs,
+            rng::derive_seed(cfg.seed, "env", 0),
+        )
+    }
+
+    pub(super) fn resume(cfg: ExperimentConfig, worlds: Vec<Arc<World>>, out: &Path) -> Result<Self> {
+        let path = out.join(CHECKPOINT_FILE);
+        // Partial files of a run killed while writing; the rename never happened, so the
+        // checkpoint they would have replaced is intact.
+        remove_stale_temp_files(out);
+        let bundle = Bundle::read(&path)?;
+        let saved = config_from_bundle(&bundle, &path)?;
+        // Never skipped: a config that cannot be compared is a fault, not a match.
+        let as_value = |c: &ExperimentConfig| {
+            toml::Value::try_from(c).map_err(|e| Error::internal(format!("cannot compare configs for resume: {e}")))
+        };
+        if let Some(key) = first_difference(&as_value(&saved)?, &as_value(&cfg)?, "") {
+            return Err(Error::checkpoint(
+                &path,
+                format!(
+                    "was trained with a different `{key}` than the config given now; an exact resume needs the same config (only train.max_steps, train.max_episodes and the stop thresholds may change)"
+                ),
+            ));
+        }
+        let obs_dim = crate::env::obs_dim(cfg.lidar.beams);
+        let agent = Agent::load_parts(obs_dim, &cfg.agent, &bundle, &path)?;
+        let state: TrainState = serde_json::from_slice(bundle.require("train.state", &path)?)
+            .map_err(|e| Error::checkpoint(&path, format!("part train.state does not parse: {e}")))?;
+        if state.maps != map_fingerprints(&worlds) {
+            return Err(Error::checkpoint(
+                &path,
+                "the training maps differ from the ones this run was trained on (a map file was edited or a path now points elsewhere); an exact resume needs the same maps",
+            ));
+        }
+        if state.version != TRAIN_STATE_VERSION {
+            return Err(Error::checkpoint(
+                &path,
+                format!("train.state has format version {}, this build reads {TRAIN_STATE_VERSION}", state.version),
+            ));
+        }
+        let replay = match bundle.get("train.replay") {
+            Some(bytes) => {
+                let replay = ReplayBuffer::from_bytes(bytes, &path)?;
+                let want = (cfg.agent.buffer_capacity, obs_dim, ACTION_DIM);
+                let got = (replay.capacity(), replay.obs_dim(), replay.action_dim());
+                if got != want {
+                    return Err(Error::checkpoint(
+                        &path,
+                        format!(
+                            "its replay buffer (capacity {}, obs_dim {}, action_dim {}) does not fit the config (capacity {}, obs_dim {}, action_dim {}): the parts come from different runs",
+                            got.0, got.1, got.2, want.0, want.1, want.2
+                        ),
+                    ));
+                }
+                replay
+            }
+            None => {
+                return Err(Error::checkpoint(
+                    &path,
+                    "holds no replay buffer (saved with train.save_replay = false), so training cannot resume exactly; start a new run, or evaluate this checkpoint",
+                ));
+            }
+        };
+        let noise = ActionNoise::from_state(&cfg.agent.noise, state.noise.clone(), cfg.train.n_envs, ACTION_DIM)
+            .ok_or_else(|| Error::checkpoint(&path, "the saved exploration noise does not match train.n_envs"))?;
+        let mut envs = Self::make_envs(&cfg, &worlds)?;
+        envs.restore(state.envs.clone()).map_err(|e| Error::checkpoint(&path, e.to_string()))?;
+        let escape = if state.escape.is_empty() {
+            Escape::new(&cfg.train.escape, &envs.positions())
+        } else {
+            Escape::from_slots(&cfg.train.escape, state.escape.clone(), cfg.train.n_envs).ok_or_else(|| {
+                Error::checkpoint(&path, "the saved escape exploration state does not match train.n_envs")
+            })?
+        };
+        let eval_set = eval_scenarios(&cfg, &worlds)?;
+        truncate_logs(out, state.steps)?;
+        Ok(Self {
+            cfg,
+            worlds,
+            agent,
+            replay,
+            noise,
+            escape,
+            envs,
+            state,
+            eval_set,
+            out: out.to_path_buf(),
+            #[cfg(test)]
+            fault: None,
+        })
+    }
+
+    /// Writes the checkpoint atomically; the previous one stays intact until the rename.
+    pub(super) fn checkpoint(&mut self) -> Result<()> {
+        let mut bundle = Bundle::new();
+        self.agent.save_parts(&mut bundle)?;
+        self.state.noise = self.noise.state().clone();
+        self.state.envs = self.envs.state();
+        self.state.escape = self.escape.slots().to_vec();
+        let state = serde_json::to_vec(&self.state)
+            .map_err(|e| Error::internal(format!("cannot serialise the training state: {e}")))?;
+        bundle.insert("train.state", state);
+        bundle.insert("train.config", config_to_toml(&self.cfg)?.into_bytes());
+        if self.cfg.train.save_replay {
+            bundle.insert("train.replay", self.replay.to_bytes());
+        }
+        bundle.write(&self.out.join(CHECKPOINT_FILE))
+    }
+
+    /// Adds where the run stopped to a numerical fault's message; other errors pass unchanged.
+    /// Called before anything is written, so the last checkpoint on disk is the last good one.
+    pub(super) fn stopped(&self, e: Error) -> Error {
+        let Error::Numerical(m) = e else { return e };
+        let path = self.out.join(CHECKPOINT_FILE);
+        let kept = if path.exists() {
+            format!("the last checkpoint, {}, is kept", path.display())
+        } else {
+            "it had not written a checkpoint yet".to_string()
+        };
+        Error::Numerical(format!("{m}; training stopped at step {} without saving; {kept}", self.state.steps))
+    }
+
+    /// Remembers an evaluation and writes [`BEST_FILE`] when it beats the best so far (more
+    /// successes, then fewer collisions).
+    pub(super) fn record_eval(&mut self, e: EvalPoint) -> Result<()> {
+        self.state.last_eval = Some(e);
+        let better = self.state.best_eval.is_none_or(|b| (e.success, -e.collision) > (b.success, -b.collision));
+        if better {
+            self.state.best_eval = Some(e);
+            write_policy(&self.agent, &self.cfg, &e, &self.out.join(BEST_FILE))?;
+        }
+        Ok(())
+    }
+
+    pub(super) fn window_mean(&self) -> (f64, f64) {
+        let w = &self.state.window;
+        if w.is_empty() {
+            return (0.0, 0.0);
+        }
+        let n = w.len() as f64;
+        (w.iter().map(|e| e.0).sum::<f64>() / n, w.iter().filter(|e| e.1).count() as f64 / n)
+    }
+
+    pub(super) fn stop_reason(&self) -> Option<StopReason> {
+        let tc = &self.cfg.train;
+        if self.state.steps >= tc.max_steps {
+            return Some(StopReason::MaxSteps);
+        }
+        if tc.max_episodes > 0 && self.state.episodes >= tc.max_episodes {
+            return Some(StopReason::MaxEpisodes);
+        }
+        if let Some(r) = tc.stop_mean_reward
+            && self.state.window.len() >= tc.window
+            && self.window_mean().0 >= r
+        {
+            return Some(StopReason::MeanReward);
+        }
+        if let (Some(s), Some(e)) = (tc.stop_success_rate, self.state.last_eval)
+            && e.success >= s
+        {
+            return Some(StopReason::SuccessRate);
+        }
+        None
+    }
+
+    pub(super) fn bar_message(&self) -> String {
+        let (r, s) = self.window_mean();
+        let eval = self.state.last_eval.map(|e| format!(" | eval {:.0}%", 100.0 * e.success)).unwrap_or_default();
+        format!("ep {} | R{} {:.1} | succ {:.0}%{}", self.state.episodes, self.cfg.train.window, r, 100.0 * s, eval)
+    }
+}
