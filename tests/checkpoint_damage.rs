@@ -15,28 +15,19 @@ use proptest::test_runner::{Config, FileFailurePersistence, RngAlgorithm, TestRn
 
 mod common;
 
-const SMALL: &str = r#"
-seed = 5
-[map]
-train = ["open.toml"]
-[scenario]
-min_distance = 1.0
-max_distance = 4.0
-[env]
-max_steps = 200
-[agent]
-batch_size = 32
-buffer_capacity = 2000
-warmup_steps = 100
-[train]
-n_envs = 4
-max_steps = 240
-learning_starts = 100
-log_interval = 120
-eval_interval = 0
-eval_scenarios = 2
-checkpoint_interval = 120
-"#;
+/// The shared small experiment with this file's settings.
+fn small() -> String {
+    common::small_experiment(&[
+        "seed = 5",
+        "agent.buffer_capacity = 2000",
+        "agent.warmup_steps = 100",
+        "train.max_steps = 240",
+        "train.learning_starts = 100",
+        "train.log_interval = 120",
+        "train.eval_scenarios = 2",
+        "train.checkpoint_interval = 120",
+    ])
+}
 
 /// Every part a training checkpoint holds.
 const PARTS: [&str; 10] = [
@@ -63,7 +54,7 @@ impl Run {
     /// Trains SMALL, edited by `edit` (the file on disk stays SMALL), for 240 steps.
     fn new(edit: impl FnOnce(&mut ExperimentConfig)) -> Self {
         let dir = tempfile::tempdir().unwrap();
-        let cfg_path = common::experiment(dir.path(), SMALL);
+        let cfg_path = common::experiment(dir.path(), &small());
         let out = dir.path().join("run");
         let mut cfg = ExperimentConfig::load(&cfg_path).unwrap();
         edit(&mut cfg);
@@ -212,12 +203,18 @@ fn other_versions_shapes_and_missing_parts_are_refused() {
     // Other format versions: the container, the agent's parts, the trainer state, the replay buffer.
     let mut v2 = good.clone();
     v2[16..20].copy_from_slice(&2u32.to_le_bytes());
-    assert!(run.refused(&v2, "container v2").contains("container version 2, this build reads version 1"));
+    assert!(
+        run.refused(&v2, "container v2")
+            .contains("newer version of prm-ddpg: checkpoint container version 2, this build reads version 1")
+    );
     let b = with_part(good, "agent.meta", |m| json_edit(m, "format_version", 2.into()));
-    assert!(run.refused(&b, "agent v2").contains("agent format version 2, this build reads version 1"));
+    assert!(
+        run.refused(&b, "agent v2")
+            .contains("newer version of prm-ddpg: agent format version 2, this build reads version 1")
+    );
     assert!(run.policy_refused(&b, "policy agent v2").contains("agent format version 2"));
     let b = with_part(good, "train.state", |m| json_edit(m, "version", 9.into()));
-    assert!(run.refused(&b, "state v9").contains("train.state has format version 9"));
+    assert!(run.refused(&b, "state v9").contains("newer version of prm-ddpg: train.state format version 9"));
     let b = with_part(good, "train.replay", |r| {
         let mut r = r.to_vec();
         r[16..20].copy_from_slice(&3u32.to_le_bytes());

@@ -13,29 +13,21 @@ mod common;
 
 use prm_ddpg::io::Bundle;
 
+/// The experiment: the shared small one, 2,000 steps of 4 environments, a checkpoint every 40
+/// steps.
+fn experiment_text() -> String {
+    common::small_experiment(&[
+        "seed = 11",
+        "env.max_steps = 150",
+        "agent.buffer_capacity = 4000",
+        "train.max_steps = 2000",
+        "train.log_interval = 200",
+        "train.eval_interval = 400",
+        "train.checkpoint_interval = 40",
+    ])
+}
+
 /// The experiment: 2,000 steps of 4 environments, a checkpoint every 40 steps.
-const EXPERIMENT: &str = r#"
-seed = 11
-[map]
-train = ["open.toml"]
-[scenario]
-min_distance = 1.0
-max_distance = 4.0
-[env]
-max_steps = 150
-[agent]
-batch_size = 32
-buffer_capacity = 4000
-warmup_steps = 200
-[train]
-n_envs = 4
-max_steps = 2000
-learning_starts = 200
-log_interval = 200
-eval_interval = 400
-eval_scenarios = 4
-checkpoint_interval = 40
-"#;
 
 /// A bound that only a hang would exceed.
 const HANG: Duration = Duration::from_secs(60);
@@ -45,13 +37,19 @@ const HANG: Duration = Duration::from_secs(60);
 const SAME_FILES: [&str; 5] = ["checkpoint.bin", "best.bin", "episodes.csv", "eval.csv", "final_eval.json"];
 
 fn experiment(dir: &Path) -> PathBuf {
-    common::experiment(dir, EXPERIMENT)
+    common::experiment(dir, &experiment_text())
 }
 
 /// Starts `train` into `out`: a resume when `out` holds a checkpoint, else a fresh run.
 fn spawn(cfg: &Path, out: &Path, log: &Path) -> Child {
+    spawn_with(cfg, out, log, &[])
+}
+
+/// [`spawn`] with extra environment variables.
+fn spawn_with(cfg: &Path, out: &Path, log: &Path, env: &[(&str, &str)]) -> Child {
     let resume = out.join("checkpoint.bin").exists();
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_prm-ddpg"));
+    cmd.envs(env.iter().copied());
     cmd.args(["train", "--config", cfg.to_str().unwrap(), "--quiet"]);
     cmd.args([if resume { "--resume" } else { "--out" }, out.to_str().unwrap()]);
     let stderr = std::fs::File::create(log).unwrap();
@@ -129,10 +127,13 @@ fn killed_while_writing_checkpoints_resumes_to_the_same_bytes() {
     let cfg = experiment(dir.path());
     let reference = reference(dir.path(), &cfg);
     let out = dir.path().join("killed");
+    // Every checkpoint write pauses after its temporary file is complete and before the rename,
+    // so each kill below lands in the middle of a write.
+    let pause = [(prm_ddpg::io::PAUSE_ENV, "checkpoint.bin:3000")];
     let mut caught_mid_write = 0;
     for k in 0..4 {
         let log = dir.path().join(format!("kill-{k}.log"));
-        let mut child = spawn(&cfg, &out, &log);
+        let mut child = spawn_with(&cfg, &out, &log, &pause);
         // Wait until the child is replacing an existing checkpoint: its temporary file is
         // there next to the old checkpoint. Then kill it at once.
         let t = Instant::now();
@@ -150,7 +151,7 @@ fn killed_while_writing_checkpoints_resumes_to_the_same_bytes() {
         }
         assert_loadable(&out);
     }
-    eprintln!("killed mid-write {caught_mid_write} times of 4 (partial checkpoint left on disk)");
+    assert_eq!(caught_mid_write, 4, "every kill should have left a partial checkpoint beside the old one");
     resume_to_end_and_compare(&cfg, &out, &reference);
 }
 
@@ -188,7 +189,7 @@ fn killed_before_the_first_checkpoint_starts_again() {
     let cfg = experiment(dir.path());
     let out = dir.path().join("early");
     std::fs::create_dir_all(&out).unwrap();
-    std::fs::write(out.join("config.toml"), EXPERIMENT).unwrap();
+    std::fs::write(out.join("config.toml"), experiment_text()).unwrap();
     std::fs::write(out.join("episodes.csv"), "episode,step\n1,20\n2,3").unwrap();
     std::fs::write(out.join(".checkpoint.bin.tmp-4242"), b"PRMDDPG-BUNDLE\0\0partial").unwrap();
     let (c, o) = (cfg.to_str().unwrap(), out.to_str().unwrap());

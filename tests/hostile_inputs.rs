@@ -8,9 +8,11 @@
 //! NaN resolutions, NaN coordinates, polygons of random points, PGM headers that lie about
 //! their size, 16-bit and ASCII PGMs, junk PNGs.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use prm_ddpg::config::ExperimentConfig;
 use prm_ddpg::env::rollout_scenarios;
@@ -35,12 +37,10 @@ fn runner(cases: u32, seed: u8) -> TestRunner {
     TestRunner::new_with_rng(config, TestRng::from_seed(RngAlgorithm::ChaCha, &[seed; 32]))
 }
 
-/// Runs `f`, failing the case if it takes longer than [`CASE_LIMIT`].
+/// Runs `f` under a real deadline of [`CASE_LIMIT`]: a case that hangs ends the test process
+/// with its name, instead of blocking forever.
 fn timed<T>(what: &str, f: impl FnOnce() -> T) -> Result<T, TestCaseError> {
-    let t = Instant::now();
-    let out = f();
-    prop_assert!(t.elapsed() < CASE_LIMIT, "{} took {:?}", what, t.elapsed());
-    Ok(out)
+    Ok(common::with_deadline(what, CASE_LIMIT, f))
 }
 
 /// Numbers a hostile or broken file may hold, as (TOML text, YAML text).
@@ -419,9 +419,12 @@ fn err(r: prm_ddpg::Result<impl std::fmt::Debug>) -> String {
 /// The worst cases at the limits, each refused promptly with the limit in the message.
 #[test]
 fn limits_are_enforced_promptly_and_named() {
+    common::with_deadline("the limits", Duration::from_secs(30), limits_are_enforced_and_named);
+}
+
+fn limits_are_enforced_and_named() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let t = Instant::now();
     // A PGM header just over the cell limit, and one whose data is missing: refused before or
     // while decoding, without allocating beyond the limit.
     write(d, "over.pgm", b"P5\n8001 8000\n255\n\0\0\0");
@@ -465,5 +468,4 @@ fn limits_are_enforced_promptly_and_named() {
     let many = vec![Obstacle::Circle { center: [1.0, 1.0], radius: 0.1 }; MAX_OBSTACLES + 1];
     let e = World::new("many", 10.0, 10.0, many).unwrap_err().to_string();
     assert!(e.contains("1000001 entries") && e.contains("1000000"), "{e}");
-    assert!(t.elapsed() < Duration::from_secs(30), "the limits took {:?}", t.elapsed());
 }

@@ -15,28 +15,10 @@ mod common;
 
 use common::experiment;
 
-const SMALL: &str = r#"
-seed = 7
-[map]
-train = ["open.toml"]
-[scenario]
-min_distance = 1.0
-max_distance = 4.0
-[env]
-max_steps = 200
-[agent]
-batch_size = 32
-buffer_capacity = 5000
-warmup_steps = 200
-[train]
-n_envs = 4
-max_steps = 1200
-learning_starts = 200
-log_interval = 400
-eval_interval = 600
-eval_scenarios = 8
-checkpoint_interval = 400
-"#;
+/// The shared small experiment with this file's settings.
+fn small() -> String {
+    common::small_experiment(&["train.eval_interval = 600", "train.eval_scenarios = 8"])
+}
 
 fn run(
     cfg_path: &Path,
@@ -60,7 +42,7 @@ fn parts(dir: &Path) -> Vec<(String, Vec<u8>)> {
 /// SMALL with both training curricula that carry state across steps: failed episodes retried
 /// and escape exploration.
 fn small_with_curricula() -> String {
-    SMALL.replace("[env]", "retry_failed = 0.5\n[env]") + "[train.escape]\nwindow = 20\nsteps = 10\n"
+    small().replace("[env]", "retry_failed = 0.5\n[env]") + "[train.escape]\nwindow = 20\nsteps = 10\n"
 }
 
 #[test]
@@ -110,7 +92,7 @@ fn resume_continues_bit_for_bit_and_runs_reproduce() {
 #[test]
 fn misuse_is_refused_without_touching_the_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = experiment(dir.path(), SMALL);
+    let cfg = experiment(dir.path(), &small());
     let out = dir.path().join("run");
     run(&cfg, &out, false, |c| c.train.max_steps = 400).unwrap();
     let before = std::fs::read(out.join("checkpoint.bin")).unwrap();

@@ -288,7 +288,8 @@ pub fn run(args: PlanArgs) -> Result<()> {
             points: first.planned.plan.path.as_ref().map(|p| p.points.clone()).unwrap_or_default(),
             drive: first.drive.as_ref(),
         };
-        let text = serde_json::to_string_pretty(&doc).map_err(|e| Error::Usage(format!("cannot encode JSON: {e}")))?;
+        let text =
+            serde_json::to_string_pretty(&doc).map_err(|e| Error::internal(format!("cannot encode JSON: {e}")))?;
         std::fs::write(json, text + "\n").map_err(|e| Error::io(json, "cannot write", e))?;
         println!("wrote {}", json.display());
     }

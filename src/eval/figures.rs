@@ -34,7 +34,7 @@ fn title(run: &Run) -> String {
 /// Writes the figure of the shown case's first run of each method to `path` (`.svg`/`.png`).
 pub fn draw_paths(eval: &Evaluation, path: &Path) -> Result<()> {
     let Some(case) = eval.report.cases.get(eval.shown_case) else {
-        return Err(crate::error::Error::Usage(format!("no case {} to draw", eval.shown_case)));
+        return Err(crate::error::Error::internal(format!("no case {} to draw", eval.shown_case)));
     };
     let base = |t: String| {
         let mut scene = Scene::new(&eval.known, t);

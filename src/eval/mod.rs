@@ -179,7 +179,7 @@ impl Evaluator {
         index: usize,
     ) -> Result<Case> {
         let (Some(start), Some(goal)) = (route.start(), route.end()) else {
-            return Err(Error::Usage("an empty route has no start or goal".into()));
+            return Err(Error::internal("an empty route has no start or goal"));
         };
         let unseen = if plan.unseen > 0 {
             let mut rng = rng::stream(plan.seed, "eval-unseen", index as u64);

@@ -39,6 +39,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         })?;
         f.write_all(bytes).map_err(|e| Error::io(path, "cannot write (any previous version is unchanged)", e))?;
         f.sync_all().map_err(|e| Error::io(path, "cannot flush to disk (any previous version is unchanged)", e))?;
+        pause_before_rename(path);
         std::fs::rename(&tmp, path).map_err(|e| Error::io(path, "cannot rename the temporary file to", e))
     })();
     if result.is_err() {
@@ -71,4 +72,22 @@ pub fn remove_stale_temp_files(dir: &Path) -> usize {
         }
     }
     removed
+}
+
+/// Test hook: `PRM_DDPG_TEST_PAUSE_BEFORE_RENAME=NAME:MS` makes [`write_atomic`] wait `MS`
+/// milliseconds (at most [`MAX_TEST_PAUSE_MS`]) after the temporary file of a file named `NAME`
+/// is complete and before the rename, so the crash tests can kill a process in the middle of a
+/// write every time rather than by luck. It only delays; a malformed value is ignored.
+pub const PAUSE_ENV: &str = "PRM_DDPG_TEST_PAUSE_BEFORE_RENAME";
+
+/// Longest pause [`PAUSE_ENV`] can ask for, milliseconds.
+pub const MAX_TEST_PAUSE_MS: u64 = 10_000;
+
+fn pause_before_rename(path: &Path) {
+    let Ok(spec) = std::env::var(PAUSE_ENV) else { return };
+    let Some((name, ms)) = spec.rsplit_once(':') else { return };
+    let (Some(file), Ok(ms)) = (path.file_name(), ms.parse::<u64>()) else { return };
+    if file.to_string_lossy() == name {
+        std::thread::sleep(std::time::Duration::from_millis(ms.min(MAX_TEST_PAUSE_MS)));
+    }
 }

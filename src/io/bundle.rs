@@ -104,9 +104,7 @@ impl Bundle {
         }
         let version = r.u32().ok_or_else(truncated)?;
         if version != BUNDLE_VERSION {
-            return Err(bad(format!(
-                "checkpoint container version {version}, this build reads version {BUNDLE_VERSION}"
-            )));
+            return Err(bad(crate::io::version_problem("checkpoint container", version.into(), BUNDLE_VERSION)));
         }
         let count = r.u32().ok_or_else(truncated)? as usize;
         let mut table = Vec::with_capacity(count.min(1024));

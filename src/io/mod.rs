@@ -16,7 +16,7 @@ use serde::Deserialize;
 
 use crate::error::{Error, Result};
 
-pub use atomic::{remove_stale_temp_files, write_atomic};
+pub use atomic::{PAUSE_ENV, remove_stale_temp_files, write_atomic};
 pub use bundle::{BUNDLE_VERSION, Bundle, MAX_BUNDLE_BYTES};
 pub use crc::crc32;
 
@@ -47,6 +47,30 @@ pub fn read_text_limited(path: &Path, limit: u64, what: &str) -> Result<String> 
             format!("the file is not UTF-8 text (invalid byte at offset {})", e.utf8_error().valid_up_to()),
         )
     })
+}
+
+/// What to say when a file's format version is not the one this build reads: a newer file
+/// asks for a newer prm-ddpg, an older one says it is no longer read.
+pub fn version_problem(what: &str, found: u64, reads: u32) -> String {
+    if found > u64::from(reads) {
+        format!(
+            "was made by a newer version of prm-ddpg: {what} version {found}, this build reads version {reads}; \
+             update prm-ddpg to read it"
+        )
+    } else {
+        format!(
+            "was made by an older version of prm-ddpg: {what} version {found}, this build reads version {reads} \
+             and no longer the older one"
+        )
+    }
+}
+
+/// The number in field `field` of a JSON object, read before the whole object is parsed, so a
+/// file of another format version is refused by its version rather than by a parse error
+/// about a field that version changed.
+pub fn json_version(bytes: &[u8], field: &str) -> Option<u64> {
+    let value: serde_json::Value = serde_json::from_slice(bytes).ok()?;
+    value.get(field)?.as_u64()
 }
 
 /// Parses a TOML file into `T`, naming the file (and the line, from the TOML parser) on error.

@@ -167,7 +167,7 @@ pub fn render_panels(scenes: &[Scene], path: &Path) -> Result<()> {
 /// Writes scenes in rows of `columns` panels to `path` (`.svg` or `.png`).
 pub fn render_grid(scenes: &[Scene], columns: usize, path: &Path) -> Result<()> {
     if scenes.is_empty() {
-        return Err(Error::Usage("nothing to draw".into()));
+        return Err(Error::internal("nothing to draw"));
     }
     let (pw, ph) = scenes.iter().map(|s| panel_size(s.world)).fold((0, 0), |(a, b), (w, h)| (a.max(w), b.max(h)));
     write_figure(&Figure::Maps(scenes), columns, (pw, ph), path)
@@ -205,7 +205,7 @@ const CHART_PX: (u32, u32) = (760, 420);
 /// Writes line charts in rows of `columns` panels to `path` (`.svg` or `.png`).
 pub fn render_charts(charts: &[Chart], columns: usize, path: &Path) -> Result<()> {
     if charts.is_empty() {
-        return Err(Error::Usage("nothing to draw".into()));
+        return Err(Error::internal("nothing to draw"));
     }
     write_figure(&Figure::Charts(charts), columns, CHART_PX, path)
 }
@@ -232,7 +232,7 @@ fn write_figure(figure: &Figure, columns: usize, panel: (u32, u32), path: &Path)
     let rows = figure.len().div_ceil(columns);
     let size = (panel.0 * columns as u32, panel.1 * rows as u32);
     let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
-    let draw_err = |e: String| Error::Usage(format!("{}: cannot draw: {e}", path.display()));
+    let draw_err = |e: String| Error::internal(format!("{}: cannot draw: {e}", path.display()));
     match ext.as_deref() {
         Some("svg") => {
             let root = SVGBackend::new(path, size).into_drawing_area();

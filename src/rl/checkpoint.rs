@@ -66,7 +66,7 @@ fn module_bytes<M: Module>(m: &M, name: &str) -> Result<Vec<u8>> {
         .into_record()
         .into_bytes()
         .map(|b| b.to_vec())
-        .map_err(|e| Error::Usage(format!("cannot serialise `{name}`: {e}")))
+        .map_err(|e| Error::internal(format!("cannot serialise `{name}`: {e}")))
 }
 
 fn load_module<M: Module>(m: M, bundle: &Bundle, name: &str, origin: &Path) -> Result<M> {
@@ -154,15 +154,16 @@ impl Agent {
             rng_stream: self.target_rng.get_stream(),
             rng_word_pos: self.target_rng.get_word_pos().to_string(),
         };
-        let meta = serde_json::to_vec_pretty(&meta).map_err(|e| Error::Usage(format!("agent.meta: {e}")))?;
+        let meta = serde_json::to_vec_pretty(&meta)
+            .map_err(|e| Error::internal(format!("cannot serialise agent.meta: {e}")))?;
         bundle.insert("agent.meta", meta);
         bundle.insert("agent.actor", module_bytes(&self.actor, "agent.actor")?);
         bundle.insert("agent.actor_target", module_bytes(&self.actor_target, "agent.actor_target")?);
         bundle.insert("agent.critics", module_bytes(&self.critics, "agent.critics")?);
         bundle.insert("agent.critic_targets", module_bytes(&self.critic_targets, "agent.critic_targets")?);
         let optim = |o: &burn::optim::ModuleOptimizer, name: &str| {
-            let bytes = o.into_bytes().map_err(|e| Error::Usage(format!("cannot serialise `{name}`: {e}")))?;
-            canonical_pack(bytes).map_err(|e| Error::Usage(format!("cannot serialise `{name}`: {e}")))
+            let bytes = o.into_bytes().map_err(|e| Error::internal(format!("cannot serialise `{name}`: {e}")))?;
+            canonical_pack(bytes).map_err(|e| Error::internal(format!("cannot serialise `{name}`: {e}")))
         };
         bundle.insert("agent.actor_optim", optim(&self.actor_optim, "agent.actor_optim")?);
         bundle.insert("agent.critic_optim", optim(&self.critic_optim, "agent.critic_optim")?);
@@ -174,14 +175,14 @@ impl Agent {
     /// names the file in errors.
     pub fn load_parts(obs_dim: usize, cfg: &AgentConfig, bundle: &Bundle, origin: &Path) -> Result<Self> {
         let bad = |msg: String| Error::checkpoint(origin, msg);
-        let meta: AgentMeta = serde_json::from_slice(bundle.require("agent.meta", origin)?)
-            .map_err(|e| bad(format!("part `agent.meta` is not valid: {e}")))?;
-        if meta.format_version != AGENT_FORMAT_VERSION {
-            return Err(bad(format!(
-                "agent format version {}, this build reads version {AGENT_FORMAT_VERSION}",
-                meta.format_version
-            )));
+        let meta_bytes = bundle.require("agent.meta", origin)?;
+        if let Some(v) = crate::io::json_version(meta_bytes, "format_version")
+            && v != u64::from(AGENT_FORMAT_VERSION)
+        {
+            return Err(bad(crate::io::version_problem("agent format", v, AGENT_FORMAT_VERSION)));
         }
+        let meta: AgentMeta =
+            serde_json::from_slice(meta_bytes).map_err(|e| bad(format!("part `agent.meta` is not valid: {e}")))?;
         let mut agent = Agent::new(obs_dim, cfg, 0)?;
         if meta.shape != agent.shape || meta.n_critics != agent.critics.len() {
             let s = &meta.shape;

@@ -190,7 +190,7 @@ impl Agent {
     pub fn act(&self, obs: &[f32], n: usize) -> Result<Vec<f32>> {
         let o = self.shape.obs_dim;
         if obs.len() != n * o {
-            return Err(Error::Usage(format!("act: {} observation values for {n} observations of {o}", obs.len())));
+            return Err(Error::internal(format!("act: {} observation values for {n} observations of {o}", obs.len())));
         }
         if n == 0 {
             return Ok(Vec::new());
@@ -226,7 +226,7 @@ impl Agent {
         if ok {
             Ok(())
         } else {
-            Err(Error::Usage(format!(
+            Err(Error::internal(format!(
                 "batch of {n} with obs {} / next_obs {} / action {} / reward {} / terminated {} \
                  values does not fit obs_dim {o} and action_dim {a}",
                 batch.obs.len(),
@@ -294,7 +294,7 @@ impl Agent {
             });
         }
         let (Some(loss), Some(mean_q)) = (loss, mean_q) else {
-            return Err(Error::Usage("the agent has no critic".into()));
+            return Err(Error::internal("the agent has no critic"));
         };
         let loss_value: f32 = loss.clone().into_scalar();
         let mean_q: f32 = mean_q.into_scalar();
@@ -590,7 +590,7 @@ mod tests {
         assert!(matches!(a.update(&b), Err(Error::Numerical(_))));
         assert_eq!(snapshot(&a), before);
         b.reward.pop();
-        assert!(matches!(a.update(&b), Err(Error::Usage(_))), "a short batch is refused");
+        assert!(matches!(a.update(&b), Err(Error::Internal(_))), "a short batch is refused (a fault of the caller)");
     }
 
     #[test]

@@ -205,7 +205,7 @@ impl ReplayBuffer {
     /// Like [`sample`](Self::sample), reusing `out`'s allocations.
     pub fn sample_into(&self, rng: &mut impl Rng, batch: usize, out: &mut Batch) -> Result<()> {
         if self.len == 0 {
-            return Err(Error::Usage("cannot sample from an empty replay buffer".into()));
+            return Err(Error::internal("cannot sample from an empty replay buffer"));
         }
         let (o, a) = (self.obs_dim, self.action_dim);
         out.len = batch;

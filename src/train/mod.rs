@@ -285,29 +285,7 @@ mod tests {
     fn small(dir: &Path) -> (ExperimentConfig, PathBuf) {
         std::fs::write(dir.join("open.toml"), "name = \"open\"\nwidth = 10.0\nheight = 10.0\n").unwrap();
         let path = dir.join("exp.toml");
-        let text = r#"
-seed = 7
-[map]
-train = ["open.toml"]
-[scenario]
-min_distance = 1.0
-max_distance = 4.0
-[env]
-max_steps = 200
-[agent]
-batch_size = 32
-buffer_capacity = 5000
-warmup_steps = 200
-[train]
-n_envs = 4
-max_steps = 1200
-learning_starts = 200
-log_interval = 400
-eval_interval = 0
-eval_scenarios = 4
-checkpoint_interval = 400
-"#;
-        std::fs::write(&path, text).unwrap();
+        std::fs::write(&path, include_str!("../../tests/data/small-experiment.toml")).unwrap();
         (ExperimentConfig::load(&path).unwrap(), path)
     }
 

@@ -189,18 +189,21 @@ impl Trainer {
         }
         let obs_dim = crate::env::obs_dim(cfg.lidar.beams);
         let agent = Agent::load_parts(obs_dim, &cfg.agent, &bundle, &path)?;
-        let state: TrainState = serde_json::from_slice(bundle.require("train.state", &path)?)
+        let state_bytes = bundle.require("train.state", &path)?;
+        if let Some(v) = crate::io::json_version(state_bytes, "version")
+            && v != u64::from(TRAIN_STATE_VERSION)
+        {
+            return Err(Error::checkpoint(
+                &path,
+                crate::io::version_problem("train.state format", v, TRAIN_STATE_VERSION),
+            ));
+        }
+        let state: TrainState = serde_json::from_slice(state_bytes)
             .map_err(|e| Error::checkpoint(&path, format!("part train.state does not parse: {e}")))?;
         if state.maps != map_fingerprints(&worlds) {
             return Err(Error::checkpoint(
                 &path,
                 "the training maps differ from the ones this run was trained on (a map file was edited or a path now points elsewhere); an exact resume needs the same maps",
-            ));
-        }
-        if state.version != TRAIN_STATE_VERSION {
-            return Err(Error::checkpoint(
-                &path,
-                format!("train.state has format version {}, this build reads {TRAIN_STATE_VERSION}", state.version),
             ));
         }
         let replay = match bundle.get("train.replay") {

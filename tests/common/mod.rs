@@ -1,19 +1,65 @@
 //! Helpers shared by the command-line tests: run the real binary and read what it said.
 #![allow(dead_code)] // each test crate uses its own subset
 
+use std::io::Read;
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// A bound that only a hang would exceed (termination, not speed).
-const TERMINATES_WITHIN: Duration = Duration::from_secs(60);
+pub const TERMINATES_WITHIN: Duration = Duration::from_secs(60);
 
-/// Runs `prm-ddpg` with `args`.
+/// Runs `prm-ddpg` with `args` under a real deadline: a run still going after
+/// [`TERMINATES_WITHIN`] is killed and the test fails, instead of blocking forever.
 pub fn run(args: &[&str]) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_prm-ddpg"))
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("binary runs");
+    // Read both pipes while waiting, so a child that prints a lot cannot block on a full pipe.
+    let drain = |mut pipe: Box<dyn Read + Send>| {
+        std::thread::spawn(move || {
+            let mut bytes = Vec::new();
+            let _ = pipe.read_to_end(&mut bytes);
+            bytes
+        })
+    };
+    let out = drain(Box::new(child.stdout.take().expect("piped stdout")));
+    let err = drain(Box::new(child.stderr.take().expect("piped stderr")));
     let t = Instant::now();
-    let o = Command::new(env!("CARGO_BIN_EXE_prm-ddpg")).args(args).output().expect("binary runs");
-    assert!(t.elapsed() < TERMINATES_WITHIN, "{args:?} took {:?}", t.elapsed());
-    o
+    let status = loop {
+        if let Some(status) = child.try_wait().expect("wait for the binary") {
+            break status;
+        }
+        if t.elapsed() > TERMINATES_WITHIN {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{args:?} still running after {TERMINATES_WITHIN:?}: killed (a hang)");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    Output { status, stdout: out.join().expect("stdout reader"), stderr: err.join().expect("stderr reader") }
+}
+
+/// Runs `f` under a real deadline: a watchdog thread ends the whole test process with a message
+/// if `f` has not returned within `limit`, so a hang fails instead of blocking forever (a
+/// hanging call cannot be interrupted from outside, so the process goes).
+pub fn with_deadline<T>(what: &str, limit: Duration, f: impl FnOnce() -> T) -> T {
+    let (done, finished) = std::sync::mpsc::channel::<()>();
+    let label = what.to_string();
+    let watchdog = std::thread::spawn(move || {
+        if let Err(std::sync::mpsc::RecvTimeoutError::Timeout) = finished.recv_timeout(limit) {
+            eprintln!("{label}: still running after {limit:?}, a hang; ending the test process");
+            std::process::exit(101);
+        }
+    });
+    let out = f();
+    let _ = done.send(());
+    let _ = watchdog.join();
+    out
 }
 
 /// Standard output as text.
@@ -51,6 +97,29 @@ pub fn experiment(dir: &Path, body: &str) -> std::path::PathBuf {
     let path = dir.join("exp.toml");
     std::fs::write(&path, body).unwrap();
     path
+}
+
+/// The shared small experiment (`tests/data/small-experiment.toml`) with some keys changed:
+/// each override is `section.key = value` (or `key = value` at the top). Panics on a key the
+/// file does not have, so a test cannot silently run with the base value.
+pub fn small_experiment(overrides: &[&str]) -> String {
+    let mut lines: Vec<String> = include_str!("../data/small-experiment.toml").lines().map(String::from).collect();
+    for o in overrides {
+        let (key, value) = o.split_once('=').map(|(k, v)| (k.trim(), v.trim())).expect("override is key = value");
+        let (section, leaf) = key.rsplit_once('.').unwrap_or(("", key));
+        let mut current = String::new();
+        let mut found = false;
+        for line in lines.iter_mut() {
+            if let Some(s) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+                current = s.to_string();
+            } else if current == section && line.split('=').next().is_some_and(|k| k.trim() == leaf) {
+                *line = format!("{leaf} = {value}");
+                found = true;
+            }
+        }
+        assert!(found, "the small experiment has no key {key}");
+    }
+    lines.join("\n") + "\n"
 }
 
 /// Writes `text` to `dir/name` and returns the path as a string.
