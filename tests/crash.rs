@@ -27,7 +27,6 @@ fn experiment_text() -> String {
     ])
 }
 
-/// The experiment: 2,000 steps of 4 environments, a checkpoint every 40 steps.
 
 /// A bound that only a hang would exceed.
 const HANG: Duration = Duration::from_secs(60);
