@@ -27,7 +27,6 @@ fn experiment_text() -> String {
     ])
 }
 
-
 /// A bound that only a hang would exceed.
 const HANG: Duration = Duration::from_secs(60);
 
