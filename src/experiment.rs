@@ -120,9 +120,25 @@ pub fn config_from_bundle(bundle: &Bundle, path: &Path) -> Result<ExperimentConf
 
 /// Loads the agent and its config from a policy or checkpoint file.
 pub fn load_policy(path: &Path) -> Result<(Agent, ExperimentConfig)> {
+    load_policy_at(path).map(|(agent, cfg, _)| (agent, cfg))
+}
+
+/// [`load_policy`], with the training step the policy was saved at when the file says (a
+/// policy file's evaluation, a checkpoint's trainer state), so a user sees which policy ran.
+pub fn load_policy_at(path: &Path) -> Result<(Agent, ExperimentConfig, Option<u64>)> {
     let bundle = Bundle::read(path)?;
-    let cfg = config_from_bundle(&bundle, path)?;
-    let agent = Agent::load_parts(crate::env::obs_dim(cfg.lidar.beams), &cfg.agent, &bundle, path)?;
+    let step = match (bundle.get("policy.eval"), bundle.get("train.state")) {
+        (Some(e), _) => crate::io::json_u64(e, "step"),
+        (None, Some(s)) => crate::io::json_u64(s, "steps"),
+        (None, None) => None,
+    };
+    let (agent, cfg) = load_from_bundle(&bundle, path)?;
+    Ok((agent, cfg, step))
+}
+
+fn load_from_bundle(bundle: &Bundle, path: &Path) -> Result<(Agent, ExperimentConfig)> {
+    let cfg = config_from_bundle(bundle, path)?;
+    let agent = Agent::load_parts(crate::env::obs_dim(cfg.lidar.beams), &cfg.agent, bundle, path)?;
     Ok((agent, cfg))
 }
 

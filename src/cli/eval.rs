@@ -9,7 +9,7 @@ use clap::Args;
 use crate::config::ExperimentConfig;
 use crate::error::{Error, Result};
 use crate::eval::{EvalPlan, Evaluator, Method, Outputs, write_outputs};
-use crate::experiment::{load_policy, resolve_policy};
+use crate::experiment::{load_policy_at, resolve_policy};
 use crate::sim::maps::load_map;
 use crate::validate::Validate;
 
@@ -88,7 +88,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let (agent, mut cfg) = match &args.checkpoint {
         Some(path) => {
             let file = resolve_policy(path)?;
-            let (agent, cfg) = load_policy(&file).map_err(|e| match e {
+            let (agent, cfg, step) = load_policy_at(&file).map_err(|e| match e {
                 Error::Checkpoint { path, message } => Error::Checkpoint {
                     path,
                     message: format!(
@@ -98,7 +98,8 @@ pub fn run(args: EvalArgs) -> Result<()> {
                 },
                 other => other,
             })?;
-            println!("policy {}", file.display());
+            let at = step.map(|s| format!(", saved at training step {s}")).unwrap_or_default();
+            super::say!("policy {}{at}", file.display())?;
             (Some(agent), cfg)
         }
         None => (None, ExperimentConfig::default()),
@@ -123,6 +124,14 @@ pub fn run(args: EvalArgs) -> Result<()> {
     }
     let map = load_map(&super::map_arg(&args.map))?;
     let known = Arc::new(map.world);
+    // Refused before the evaluation, not after it.
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("eval").join(slug(known.name())));
+    if out.exists() && !out.is_dir() {
+        return Err(Error::Usage(format!(
+            "--out {}: exists and is not a directory: pass a directory for the tables and figures",
+            out.display()
+        )));
+    }
     let runs = args.runs.unwrap_or(DEFAULT_RUNS);
     let plan = EvalPlan { methods, seed: args.seed, runs, unseen: args.unseen, show: args.show };
     let evaluator = Evaluator::new(cfg, agent);
@@ -137,21 +146,23 @@ pub fn run(args: EvalArgs) -> Result<()> {
             evaluator.query(known.clone(), start, goal, &plan)?
         }
     };
-    print!("{}", eval.report.markdown());
+    // The files first: a reader that stops early (`| head`) or a full terminal device must
+    // not cost them.
+    let outputs = Outputs { figures: !args.no_figures, trajectories: args.trajectories };
+    let written = write_outputs(&eval, &out, outputs)?;
+    super::write_stdout(format_args!("{}", eval.report.markdown()))?;
     for t in &eval.timing {
         if let Some(m) = t.planning_time_s.median {
-            println!(
+            super::say!(
                 "{} planning time (wall clock, median of {}): {:.3} ms",
                 t.method.label(),
                 t.planning_time_s.n,
                 1e3 * m
-            );
+            )?;
         }
     }
-    let out = args.out.unwrap_or_else(|| PathBuf::from("eval").join(slug(known.name())));
-    let outputs = Outputs { figures: !args.no_figures, trajectories: args.trajectories };
-    for f in write_outputs(&eval, &out, outputs)? {
-        println!("wrote {}", f.display());
+    for f in written {
+        super::say!("wrote {}", f.display())?;
     }
     Ok(())
 }

@@ -53,22 +53,22 @@ fn info(map_arg: &str, radius: f64) -> Result<()> {
     let map = load_map(&super::map_arg(map_arg))?;
     let w = &map.world;
     let (area, cell) = w.free_area();
-    println!("map {} ({})", w.name(), map.source.display());
-    println!("size {} m x {} m, {} obstacles", w.width(), w.height(), w.obstacles().len());
-    println!("free area {:.2} m^2 of {:.2} m^2 (grid {:.3} m)", area, w.width() * w.height(), cell);
+    super::say!("map {} ({})", w.name(), map.source.display())?;
+    super::say!("size {} m x {} m, {} obstacles", w.width(), w.height(), w.obstacles().len())?;
+    super::say!("free area {:.2} m^2 of {:.2} m^2 (grid {:.3} m)", area, w.width() * w.height(), cell)?;
     let mut problems = Vec::new();
     for (name, p) in [("start", map.start), ("goal", map.goal)] {
         match p {
-            None => println!("{name}: not given"),
+            None => super::say!("{name}: not given")?,
             Some(p) => {
                 let problem = w.placement_problem(&p, radius);
-                println!(
+                super::say!(
                     "{name} ({}, {}): clearance {:.3} m, {} for a robot of radius {radius} m",
                     p.x,
                     p.y,
                     w.clearance(&p),
                     if problem.is_none() { "free" } else { "NOT free" }
-                );
+                )?;
                 if let Some(problem) = problem {
                     problems.push(format!("{name} ({}, {}) {problem}", p.x, p.y));
                 }
@@ -110,9 +110,9 @@ fn render_map(map_arg: &str, out: &std::path::Path, pose: Option<&str>, beams: u
             .collect();
         scene.layers.push(Layer::Scan { origin, ends });
         let shown: Vec<String> = ranges.iter().map(|r| format!("{r:.3}")).collect();
-        println!("scan from ({}, {}, {}): [{}] m", pose.x, pose.y, pose.theta, shown.join(", "));
+        super::say!("scan from ({}, {}, {}): [{}] m", pose.x, pose.y, pose.theta, shown.join(", "))?;
     }
     render(&scene, out)?;
-    println!("wrote {}", out.display());
+    super::say!("wrote {}", out.display())?;
     Ok(())
 }

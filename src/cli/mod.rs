@@ -8,6 +8,15 @@ use crate::error::{Error, Result};
 use crate::sim::geometry::{Point, parse_numbers, parse_point};
 use crate::sim::robot::Pose;
 
+/// Prints a line to standard output like `println!`, but returns an error instead of
+/// panicking when the output cannot be written (a full device, a closed descriptor).
+macro_rules! say {
+    ($($arg:tt)*) => {
+        $crate::cli::write_stdout(format_args!("{}\n", format_args!($($arg)*)))
+    };
+}
+pub(crate) use say;
+
 pub mod eval;
 pub mod map;
 pub mod plan;
@@ -97,6 +106,17 @@ pub fn pose_arg(option: &str, text: &str) -> Result<Pose> {
             "{option} {text:?}: expected x,y,theta (metres, metres, radians), for example {option} 2,2,0.5"
         ))),
     }
+}
+
+/// Writes to standard output; a failed write is an error naming standard output, never a
+/// panic. (A reader that closed the pipe ends the process by SIGPIPE, see
+/// [`default_sigpipe`]; the commands write their files before printing, so that costs none.)
+pub fn write_stdout(text: std::fmt::Arguments) -> Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    out.write_fmt(text)
+        .and_then(|_| out.flush())
+        .map_err(|e| Error::io(std::path::Path::new("<standard output>"), "cannot write", e))
 }
 
 /// Loads an experiment file and prints its warnings (keys under an old name) to stderr.

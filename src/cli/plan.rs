@@ -203,7 +203,7 @@ pub fn run(args: PlanArgs) -> Result<()> {
 
     let first = &runs[0];
     if args.runs == 1 {
-        println!("{}", summary(first));
+        super::say!("{}", summary(first))?;
     } else {
         let solved: Vec<&Run> = runs.iter().filter(|r| r.planned.plan.status.is_solved()).collect();
         let rate = 100.0 * solved.len() as Real / runs.len() as Real;
@@ -234,7 +234,7 @@ pub fn run(args: PlanArgs) -> Result<()> {
                 median(arrived).map_or("-".to_string(), |t| format!("{t:.1} s")),
             );
         }
-        println!("{line}");
+        super::say!("{line}")?;
     }
 
     if let Some(out) = &args.out {
@@ -270,7 +270,7 @@ pub fn run(args: PlanArgs) -> Result<()> {
             });
         }
         render(&scene, out)?;
-        println!("wrote {}", out.display());
+        super::say!("wrote {}", out.display())?;
     }
 
     if let Some(json) = &args.json {
@@ -291,7 +291,7 @@ pub fn run(args: PlanArgs) -> Result<()> {
         let text =
             serde_json::to_string_pretty(&doc).map_err(|e| Error::internal(format!("cannot encode JSON: {e}")))?;
         std::fs::write(json, text + "\n").map_err(|e| Error::io(json, "cannot write", e))?;
-        println!("wrote {}", json.display());
+        super::say!("wrote {}", json.display())?;
     }
 
     if runs.iter().all(|r| !r.planned.plan.status.is_solved()) {

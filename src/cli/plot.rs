@@ -26,7 +26,7 @@ pub fn run(args: PlotArgs) -> Result<()> {
     };
     for out in outs {
         crate::plot::curves::draw_training(&args.run, &out)?;
-        println!("wrote {}", out.display());
+        super::say!("wrote {}", out.display())?;
     }
     Ok(())
 }

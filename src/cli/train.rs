@@ -55,12 +55,12 @@ pub fn run(args: TrainArgs) -> Result<()> {
         }
     };
     if !args.quiet {
-        println!(
+        super::say!(
             "{} {} (config {})",
             if resume { "resuming" } else { "training into" },
             out.display(),
             args.config.display()
-        );
+        )?;
     }
     let s = train(cfg, &args.config, &RunOptions { out: out.clone(), resume, quiet: args.quiet })?;
     let eval = s
@@ -74,7 +74,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
             )
         })
         .unwrap_or_default();
-    println!(
+    super::say!(
         "stopped ({:?}) after {} steps, {} episodes, {} updates in {:.0} s ({:.0} steps/s){eval}; checkpoint {}",
         s.reason,
         s.steps,
@@ -83,6 +83,6 @@ pub fn run(args: TrainArgs) -> Result<()> {
         s.seconds,
         s.steps as f64 / s.seconds.max(1e-9),
         out.join(CHECKPOINT_FILE).display()
-    );
+    )?;
     Ok(())
 }

@@ -9,6 +9,7 @@
 mod atomic;
 mod bundle;
 mod crc;
+mod lock;
 
 use std::path::Path;
 
@@ -19,6 +20,7 @@ use crate::error::{Error, Result};
 pub use atomic::{PAUSE_ENV, remove_stale_temp_files, write_atomic};
 pub use bundle::{BUNDLE_VERSION, Bundle, MAX_BUNDLE_BYTES};
 pub use crc::crc32;
+pub use lock::{DirLock, LOCK_FILE};
 
 /// Largest experiment (or other TOML settings) file accepted, bytes (1 MiB; `configs/ddpg.toml`
 /// is about 6 KB). Checked before parsing, so a huge file or a device is refused without being
@@ -65,10 +67,10 @@ pub fn version_problem(what: &str, found: u64, reads: u32) -> String {
     }
 }
 
-/// The number in field `field` of a JSON object, read before the whole object is parsed, so a
-/// file of another format version is refused by its version rather than by a parse error
-/// about a field that version changed.
-pub fn json_version(bytes: &[u8], field: &str) -> Option<u64> {
+/// The whole number in field `field` of a JSON object, read without parsing the object into
+/// its type: so a file of another format version is refused by its version rather than by a
+/// parse error about a field that version changed, and a step can be shown cheaply.
+pub fn json_u64(bytes: &[u8], field: &str) -> Option<u64> {
     let value: serde_json::Value = serde_json::from_slice(bytes).ok()?;
     value.get(field)?.as_u64()
 }

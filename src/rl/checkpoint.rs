@@ -176,7 +176,7 @@ impl Agent {
     pub fn load_parts(obs_dim: usize, cfg: &AgentConfig, bundle: &Bundle, origin: &Path) -> Result<Self> {
         let bad = |msg: String| Error::checkpoint(origin, msg);
         let meta_bytes = bundle.require("agent.meta", origin)?;
-        if let Some(v) = crate::io::json_version(meta_bytes, "format_version")
+        if let Some(v) = crate::io::json_u64(meta_bytes, "format_version")
             && v != u64::from(AGENT_FORMAT_VERSION)
         {
             return Err(bad(crate::io::version_problem("agent format", v, AGENT_FORMAT_VERSION)));

@@ -229,13 +229,16 @@ impl Trainer {
         self.checkpoint().map_err(|e| self.stopped(e))?;
         // The final evaluation, where the loop did not just run one, stays out of the
         // resumable state and of eval.csv, so that stopping here and resuming later gives the
-        // same run as never stopping. It goes to final_eval.json, and to best.bin when the run
-        // has none yet.
+        // same run as never stopping. It goes to final_eval.json, and to best.bin when no
+        // periodic evaluation chose one.
         let final_eval = match self.state.last_eval {
             Some(e) if e.step == self.state.steps => e,
             _ => {
                 let e = evaluate(&self.agent, &self.cfg, &self.worlds, &self.eval_set, self.state.steps)?;
-                if !self.out.join(BEST_FILE).exists() {
+                // No periodic evaluation chose a policy (train.eval_interval = 0, or none ran
+                // yet): best.bin is the final policy, rewritten at every end, so a resumed run
+                // never leaves the best.bin of an earlier stop behind.
+                if self.state.best_eval.is_none() {
                     write_policy(&self.agent, &self.cfg, &e, &self.out.join(BEST_FILE)).map_err(|e| self.stopped(e))?;
                 }
                 e

@@ -18,7 +18,7 @@ use crate::error::{Error, Result};
 use crate::experiment::{
     EvalPoint, config_from_bundle, config_to_toml, eval_scenarios, map_fingerprints, write_policy,
 };
-use crate::io::{Bundle, remove_stale_temp_files, write_atomic};
+use crate::io::{Bundle, DirLock, remove_stale_temp_files, write_atomic};
 use crate::rl::ACTION_DIM;
 use crate::rl::ddpg::Agent;
 use crate::rl::noise::{ActionNoise, NoiseState};
@@ -93,6 +93,8 @@ pub(super) struct Trainer {
     pub(super) state: TrainState,
     pub(super) eval_set: Vec<(usize, Scenario)>,
     pub(super) out: PathBuf,
+    /// The exclusive lock on `out`, held for the trainer's lifetime.
+    pub(super) _lock: DirLock,
     /// Test builds only: a fault to inject and the step from which it is due.
     #[cfg(test)]
     pub(super) fault: Option<(super::faults::Fault, u64)>,
@@ -118,6 +120,11 @@ impl Trainer {
         // Created (with its parents) only after everything that can fail on the config and the
         // maps has succeeded, so a refused run leaves no empty directory behind.
         std::fs::create_dir_all(out).map_err(|e| Error::io(out, "cannot create run directory", e))?;
+        let lock = DirLock::acquire(out, "train")?;
+        if out.join(CHECKPOINT_FILE).exists() {
+            // Another process started a run here between the check above and the lock.
+            return Err(Error::Usage(format!("{} already holds a run: choose another --out", out.display())));
+        }
         remove_stale_temp_files(out);
         let state = TrainState {
             version: TRAIN_STATE_VERSION,
@@ -150,6 +157,7 @@ impl Trainer {
             state,
             eval_set,
             out: out.to_path_buf(),
+            _lock: lock,
             #[cfg(test)]
             fault: None,
         })
@@ -169,6 +177,7 @@ impl Trainer {
     }
 
     pub(super) fn resume(cfg: ExperimentConfig, worlds: Vec<Arc<World>>, out: &Path) -> Result<Self> {
+        let lock = DirLock::acquire(out, "train")?;
         let path = out.join(CHECKPOINT_FILE);
         // Partial files of a run killed while writing; the rename never happened, so the
         // checkpoint they would have replaced is intact.
@@ -190,7 +199,7 @@ impl Trainer {
         let obs_dim = crate::env::obs_dim(cfg.lidar.beams);
         let agent = Agent::load_parts(obs_dim, &cfg.agent, &bundle, &path)?;
         let state_bytes = bundle.require("train.state", &path)?;
-        if let Some(v) = crate::io::json_version(state_bytes, "version")
+        if let Some(v) = crate::io::json_u64(state_bytes, "version")
             && v != u64::from(TRAIN_STATE_VERSION)
         {
             return Err(Error::checkpoint(
@@ -253,6 +262,7 @@ impl Trainer {
             state,
             eval_set,
             out: out.to_path_buf(),
+            _lock: lock,
             #[cfg(test)]
             fault: None,
         })
