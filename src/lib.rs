@@ -24,6 +24,7 @@ pub mod plot;
 pub mod rl;
 pub mod rng;
 pub mod robot;
+pub mod sim;
 pub mod train;
 pub mod world;
 

@@ -93,8 +93,8 @@ pub fn builtin_map(name: &str) -> Option<&'static str> {
     }
 }
 
-/// Loads a map by built-in name or path; the format follows the extension (`.toml`, or
-/// `.yaml` / `.yml` for ROS maps).
+/// Loads a map by built-in name or path; the format follows the extension (`.toml`,
+/// `.yaml` / `.yml` for ROS maps, `.world` / `.sdf` for Gazebo worlds).
 pub fn load_map(name_or_path: &Path) -> Result<Map> {
     let text = name_or_path.to_string_lossy();
     if let Some(builtin) = builtin_map(&text) {
@@ -111,8 +111,10 @@ pub fn load_map(name_or_path: &Path) -> Result<Map> {
             name_or_path,
         ),
         Some("yaml" | "yml") => load_ros_map(name_or_path),
+        // Gazebo SDF worlds (BARN), placed in a map frame: see `sim::sdf`.
+        Some("world" | "sdf") => crate::sim::sdf::load_sdf_world(name_or_path).map(|w| w.map),
         _ => Err(Error::Usage(format!(
-            "{}: unknown map format: use a .toml map, a ROS .yaml map, or a built-in name (fe, se)",
+            "{}: unknown map format: use a .toml map, a ROS .yaml map, a Gazebo .world, or a built-in name (fe, se)",
             name_or_path.display()
         ))),
     }

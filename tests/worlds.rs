@@ -1,0 +1,180 @@
+//! BARN worlds and generated worlds: the shipped BARN worlds load with their exact cylinder
+//! counts and reference lengths; hostile `.world` and `.npy` files give errors naming the
+//! file and the model, never panics.
+
+use std::path::{Path, PathBuf};
+
+use prm_ddpg::geometry::Point;
+use prm_ddpg::maps::load_map;
+use prm_ddpg::sim::{barn, npy, sdf};
+use prm_ddpg::world::Obstacle;
+
+fn barn_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/maps/barn")
+}
+
+/// Cylinder models in the `<state>` element, counted by hand (`grep -c "<model
+/// name='unit_cylinder"` on the part of the file after `<state`).
+const CYLINDERS: [(u32, usize); 3] = [(1, 237), (3, 200), (250, 365)];
+/// Reference lengths computed independently (Python, from the raw .npy bytes), metres.
+const REFERENCE_LENGTHS: [(u32, f64); 3] = [(1, 12.4312291574343), (3, 11.950941575423535), (250, 10.518025280700408)];
+
+#[test]
+fn shipped_barn_worlds_load_with_their_exact_cylinder_count() {
+    for (n, count) in CYLINDERS {
+        let path = barn_dir().join(format!("world_{n}.world"));
+        let w = sdf::load_sdf_world(&path).unwrap();
+        let obstacles = w.map.world.obstacles();
+        assert_eq!(obstacles.len(), count, "world_{n}");
+        assert!(
+            obstacles.iter().all(|o| matches!(o, Obstacle::Circle { radius, .. } if (*radius - 0.075).abs() < 1e-12))
+        );
+        // The same BARN frame for every world: BARN's start and goal at fixed map points.
+        assert_eq!(w.offset, prm_ddpg::geometry::Vector::new(6.75, 2.0));
+        assert_eq!(w.map.start, Some(Point::new(4.5, 5.0)));
+        assert_eq!(w.map.goal, Some(Point::new(4.5, 15.0)));
+        assert_eq!((w.map.world.width(), w.map.world.height()), (9.0, 17.0));
+        assert_eq!(w.to_sdf(w.to_map(Point::new(-1.0, 2.0))), Point::new(-1.0, 2.0));
+        // Through `load_map`, as `map info`, `plan` and `eval` take it.
+        let m = load_map(&path).unwrap();
+        assert_eq!(m.world.obstacles().len(), count);
+        for r in [0.2, barn::JACKAL_RADIUS] {
+            assert!(m.world.placement_problem(&m.start.unwrap(), r).is_none(), "world_{n} start, radius {r}");
+            assert!(m.world.placement_problem(&m.goal.unwrap(), r).is_none(), "world_{n} goal, radius {r}");
+        }
+    }
+}
+
+#[test]
+fn shipped_reference_paths_give_the_benchmarks_length() {
+    for (n, want) in REFERENCE_LENGTHS {
+        let l = barn::world_reference_length(&barn_dir().join(format!("world_{n}.world"))).unwrap();
+        assert!((l - want).abs() < 1e-9, "world_{n}: {l} vs {want}");
+    }
+}
+
+/// A minimal world with one model whose body is `model`.
+fn world_with(model: &str) -> String {
+    format!(
+        "<?xml version='1.0'?><sdf version='1.6'><world name='default'>\
+         <model name='ground_plane'><static>1</static><link name='link'><collision name='c'><geometry><plane><normal>0 0 1</normal></plane></geometry></collision></link></model>\
+         {model}</world></sdf>"
+    )
+}
+
+fn cylinder(name: &str, pose: &str) -> String {
+    format!(
+        "<model name='{name}'><static>1</static>{pose}<link name='link'><collision name='c'><geometry>\
+         <cylinder><radius>0.075</radius><length>1</length></cylinder></geometry></collision></link></model>"
+    )
+}
+
+fn parse(text: &str) -> Result<sdf::SdfWorld, String> {
+    sdf::parse_sdf_world(text, Path::new("hostile.world")).map_err(|e| e.to_string())
+}
+
+#[test]
+fn small_worlds_read_cylinders_boxes_and_state_poses() {
+    let boxes = "<model name='unit_box_0'><static>1</static><pose>0 1 0.5 0 0 0.7853981633974483</pose><link name='link'>\
+                 <collision name='c'><geometry><box><size>1 1 1</size></box></geometry></collision></link></model>\
+                 <model name='unit_box_1'><static>1</static><pose>-1 1 0.5 0 0 1.5707963267948966</pose><link name='link'>\
+                 <collision name='c'><geometry><box><size>2 1 1</size></box></geometry></collision></link></model>";
+    let state = "<state world_name='default'><model name='unit_cylinder_0'><pose>-3 4 0 0 0 0</pose><scale>2 2 1</scale></model></state>";
+    let w = parse(&world_with(&format!("{}{boxes}{state}", cylinder("unit_cylinder_0", "<pose>9 9 0 0 0 0</pose>"))))
+        .unwrap();
+    let o = w.map.world.obstacles();
+    assert_eq!(o.len(), 3);
+    // The state pose wins over the model pose, and its scale grows the radius.
+    assert_eq!(o[0], Obstacle::Circle { center: [-3.0 + 6.75, 4.0 + 2.0], radius: 0.15 });
+    assert!(matches!(&o[1], Obstacle::Polygon { points } if points.len() == 4));
+    let Obstacle::Rect { min, max } = o[2] else { panic!("{:?}", o[2]) };
+    assert!((max[0] - min[0] - 1.0).abs() < 1e-12 && (max[1] - min[1] - 2.0).abs() < 1e-12, "{min:?} {max:?}");
+}
+
+#[test]
+fn hostile_world_files_give_errors_naming_file_and_model() {
+    let plain = cylinder("unit_cylinder_7", "<pose>0 5 0 0 0 0</pose>");
+    let cases: Vec<(String, &str)> = vec![
+        ("this is not xml <<<".into(), "not well-formed XML"),
+        ("<html><body>hi</body></html>".into(), "root element is <html>"),
+        (world_with(""), "no obstacles"),
+        (world_with(&cylinder("unit_cylinder_7", "")), "unit_cylinder_7"),
+        (world_with(&plain.replace("<cylinder>", "<mesh>").replace("</cylinder>", "</mesh>")), "<mesh>"),
+        (world_with(&plain.replace("<radius>0.075</radius>", "")), "without <radius>"),
+        (world_with(&plain.replace("0.075", "-1")), "greater than 0"),
+        (world_with(&plain.replace("0.075", "nan")), "greater than 0"),
+        (world_with(&plain.replace("<pose>0 5 0 0 0 0</pose>", "<pose>0 5 0</pose>")), "6 finite numbers"),
+        (world_with(&plain.replace("<pose>0 5 0 0 0 0</pose>", "<pose>0 5 0 0.5 0 0</pose>")), "tilted"),
+        (world_with(&plain.replace("<static>1</static>", "")), "not static"),
+        (world_with("<include><uri>model://tree</uri></include>"), "model://tree"),
+        (world_with(&plain.replace("<box>", "")).replace("</world>", ""), "not well-formed XML"),
+        (
+            world_with(
+                "<model name='m'><static>1</static><pose>0 0 0 0 0 0</pose><link name='l'><collision name='c'><geometry><box><size>1 0 1</size></box></geometry></collision></link></model>",
+            ),
+            "greater than 0",
+        ),
+        (
+            world_with(
+                "<model name='m'><static>1</static><pose>0 0 0 0 0 0</pose><link name='l'><collision name='c'><geometry><box><size>1 1</size></box></geometry></collision></link></model>",
+            ),
+            "3 finite numbers",
+        ),
+        (format!("<!DOCTYPE sdf [<!ENTITY a 'aaaa'>]>{}", world_with(&plain)), "not well-formed XML"),
+    ];
+    for (text, needle) in &cases {
+        let err = parse(text).expect_err(needle);
+        assert!(err.contains("hostile.world") && err.contains(needle), "expected {needle:?} in: {err}");
+    }
+    // Every prefix of a real world is an error or a world, never a panic.
+    let real = std::fs::read_to_string(barn_dir().join("world_3.world")).unwrap();
+    for cut in (0..real.len()).step_by(real.len() / 97) {
+        let _ = parse(&real[..cut]);
+    }
+    // A model with a missing pose is named.
+    let err = parse(&world_with(&cylinder("unit_cylinder_7", ""))).unwrap_err();
+    assert!(err.contains("no <pose>"), "{err}");
+}
+
+#[test]
+fn hostile_npy_files_give_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let real = std::fs::read(barn_dir().join("path_1.npy")).unwrap();
+    assert_eq!(npy::parse_cells(&real, Path::new("p.npy")).unwrap().len(), 37);
+    let write = |name: &str, bytes: &[u8]| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, bytes).unwrap();
+        p
+    };
+    let header_end = real.iter().position(|&b| b == b'\n').unwrap() + 1;
+    let header = std::str::from_utf8(&real[10..header_end]).unwrap();
+    let swap = |from: &str, to: &str| {
+        let h = header.replace(from, to);
+        let mut out = real[..8].to_vec();
+        out.extend_from_slice(&(h.len() as u16).to_le_bytes());
+        out.extend_from_slice(h.as_bytes());
+        out.extend_from_slice(&real[header_end..]);
+        out
+    };
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("truncated.npy", real[..real.len() - 5].to_vec(), "truncated"),
+        ("float.npy", swap("<i8", "<f8"), "dtype"),
+        ("int32.npy", swap("<i8", "<i4"), "dtype"),
+        ("three.npy", swap("(37, 2)", "(24, 3)"), "2-column"),
+        ("fortran.npy", swap("False", "True"), "fortran_order"),
+        ("text.npy", b"0 1\n2 3\n".to_vec(), "magic"),
+        ("empty.npy", Vec::new(), "magic"),
+        ("v9.npy", [&real[..6], &[9, 0], &real[8..]].concat(), "version 9"),
+    ];
+    for (name, bytes, needle) in cases {
+        let err = npy::read_cells(&write(name, &bytes)).unwrap_err().to_string();
+        assert!(err.contains(name) && err.contains(needle), "{name}: {err}");
+    }
+    let mut huge_header = real[..6].to_vec();
+    huge_header.extend_from_slice(&[2, 0]);
+    huge_header.extend_from_slice(&(1u32 << 30).to_le_bytes());
+    let err = npy::read_cells(&write("huge.npy", &huge_header)).unwrap_err().to_string();
+    assert!(err.contains("header is"), "{err}");
+    let big = write("big.npy", &vec![0u8; (npy::MAX_NPY_BYTES + 10) as usize]);
+    assert!(npy::read_cells(&big).unwrap_err().to_string().contains("larger than"));
+}
