@@ -178,3 +178,65 @@ fn hostile_npy_files_give_errors() {
     let big = write("big.npy", &vec![0u8; (npy::MAX_NPY_BYTES + 10) as usize]);
     assert!(npy::read_cells(&big).unwrap_err().to_string().contains("larger than"));
 }
+
+mod fast_reference {
+    use super::*;
+    use prm_ddpg::planning::{ReferenceConfig, reference_path, reference_path_outlines};
+
+    /// Robot radius of the project, metres.
+    const R: f64 = 0.2;
+
+    /// The outline method's error bound for a path: `delta * total turning`, with delta for
+    /// the largest rounding radius (see `planning::reference`), plus float slack.
+    fn tolerance(rho: f64, turning: f64, sides: usize) -> f64 {
+        let delta = rho * (1.0 / (std::f64::consts::PI / sides as f64).cos() - 1.0);
+        delta * turning + 1e-6
+    }
+
+    fn turning(points: &[Point]) -> f64 {
+        points
+            .windows(3)
+            .map(|w| {
+                let (u, v) = (w[1] - w[0], w[2] - w[1]);
+                u.perp(&v).atan2(u.dot(&v)).abs()
+            })
+            .sum()
+    }
+
+    #[test]
+    fn tangent_reference_matches_the_outline_method_on_barn_and_fe() {
+        let cfg = ReferenceConfig::default();
+        let mut cases: Vec<(String, prm_ddpg::maps::Map)> = Vec::new();
+        for (n, _) in CYLINDERS {
+            let path = barn_dir().join(format!("world_{n}.world"));
+            cases.push((format!("world_{n}"), load_map(&path).unwrap()));
+        }
+        cases.push(("fe".into(), load_map(Path::new("fe")).unwrap()));
+        cases.push(("se".into(), load_map(Path::new("se")).unwrap()));
+        for (name, m) in cases {
+            // The largest circle radius: rounding radii are it plus the robot's, or the robot's.
+            let largest = m.world.obstacles().iter().map(|o| match o {
+                Obstacle::Circle { radius, .. } => *radius,
+                _ => 0.0,
+            });
+            let largest = largest.fold(0.0, f64::max);
+            let (s, g) = (m.start.unwrap(), m.goal.unwrap());
+            for r in [R, barn::JACKAL_RADIUS] {
+                let new = reference_path(&m.world, r, &s, &g, &cfg).unwrap();
+                let old = reference_path_outlines(&m.world, r, &s, &g, &cfg).unwrap();
+                assert_eq!(new.status, old.status, "{name} radius {r}");
+                let (Some(a), Some(b)) = (new.path, old.path) else { continue };
+                let tol = tolerance(largest + r, turning(&b.points), cfg.sides);
+                assert!(
+                    (a.length() - b.length()).abs() <= tol,
+                    "{name} radius {r}: new {} old {} (tolerance {tol})",
+                    a.length(),
+                    b.length()
+                );
+                for w in a.points.windows(2) {
+                    assert!(m.world.segment_free(&w[0], &w[1], r), "{name}: segment {w:?} collides");
+                }
+            }
+        }
+    }
+}

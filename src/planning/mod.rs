@@ -18,6 +18,7 @@ pub mod reference;
 pub mod rrt;
 pub mod shortcut;
 mod spatial;
+mod tangent;
 
 use std::time::Instant;
 
@@ -34,7 +35,7 @@ pub use path::{CornerConfig, Path, PathMetrics, count_corners, simplify_rdp};
 pub use plan::{Plan, PlanStatus, check_query};
 pub use prm::{Prm, PrmConfig};
 pub use pursuit::{Drive, DriveOutcome, PursuitConfig, pursue};
-pub use reference::{ReferenceConfig, reference_path};
+pub use reference::{ReferenceConfig, reference_path, reference_path_outlines};
 pub use rrt::{RrtConfig, RrtPlan, Tree, rrt};
 pub use shortcut::shortcut;
 

@@ -175,12 +175,44 @@ impl Vertex {
     }
 }
 
-/// The reference shortest path from `start` to `goal` for a disc of `radius` (see the module
-/// docs for the construction and its error bound).
+/// The reference shortest path from `start` to `goal` for a disc of `radius`: exact, by
+/// tangents and arcs searched lazily (module `tangent`), its arcs drawn as tangent polylines
+/// with `config.sides` steps per full turn, so it is at least as exact as the outline method
+/// ([`reference_path_outlines`], the module docs' error bound) and, on a BARN world, about a
+/// hundred times faster. Falls back to the outline method in the rare case it cannot draw an
+/// arc collision-free, or when the map has more than `tangent::MAX_DISCS` discs.
+///
+/// `Plan::nodes` counts the tangents checked exactly. Fails only when the fallback's graph
+/// would exceed [`MAX_VERTICES`]; an unreachable goal is [`PlanStatus::NoPath`].
+pub fn reference_path(
+    world: &World,
+    radius: Real,
+    start: &Point,
+    goal: &Point,
+    config: &ReferenceConfig,
+) -> Result<Plan> {
+    let started = Instant::now();
+    if let Some(status) = check_query(world, radius, start, goal) {
+        return Ok(Plan::failed(status, started, 0));
+    }
+    if world.segment_free(start, goal, radius) {
+        return Ok(Plan::solved(Path::new(vec![*start, *goal]), started, 2));
+    }
+    match super::tangent::shortest_path(world, radius, start, goal, config.sides) {
+        Ok((Some(points), checked)) => Ok(Plan::solved(Path::new(points), started, checked)),
+        Ok((None, checked)) => Ok(Plan::failed(PlanStatus::NoPath, started, checked)),
+        Err(_) => reference_path_outlines(world, radius, start, goal, config),
+    }
+}
+
+/// The reference by the outline method: the visibility graph of the circumscribing polygons
+/// of the grown obstacles (see the module docs for the construction and its error bound).
+/// Kept as the fallback of [`reference_path`] and as the independent method tests and
+/// benches compare it with.
 ///
 /// Fails only when the graph would exceed [`MAX_VERTICES`]; an unreachable goal is
 /// [`PlanStatus::NoPath`].
-pub fn reference_path(
+pub fn reference_path_outlines(
     world: &World,
     radius: Real,
     start: &Point,
