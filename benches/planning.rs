@@ -10,7 +10,9 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use prm_ddpg::maps::load_map;
-use prm_ddpg::planning::{AstarConfig, GridAstar, Prm, PrmConfig, ReferenceConfig, RrtConfig, reference_path, rrt};
+use prm_ddpg::planning::{
+    AstarConfig, GridAstar, Prm, PrmConfig, ReferenceConfig, RrtConfig, reference_path, reference_path_outlines, rrt,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -69,6 +71,38 @@ fn bench_planning(c: &mut Criterion) {
     c.bench_function("reference_fe", |b| {
         b.iter(|| black_box(reference_path(world, RADIUS, &start, &goal, &reference_config).expect("ref").status))
     });
+    c.bench_function("reference_outlines_fe", |b| {
+        b.iter(|| {
+            black_box(reference_path_outlines(world, RADIUS, &start, &goal, &reference_config).expect("ref").status)
+        })
+    });
+    // A BARN world (237 cylinders), BARN's query: the tangent method and the outline method it
+    // replaced, measured in the same run.
+    let barn = load_map(&Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/maps/barn/world_1.world")).expect("BARN");
+    let (start, goal) = (barn.start.expect("start"), barn.goal.expect("goal"));
+    let world = &barn.world;
+    c.bench_function("reference_barn_1", |b| {
+        b.iter(|| black_box(reference_path(world, RADIUS, &start, &goal, &reference_config).expect("ref").status))
+    });
+    c.bench_function("reference_outlines_barn_1", |b| {
+        b.iter(|| {
+            black_box(reference_path_outlines(world, RADIUS, &start, &goal, &reference_config).expect("ref").status)
+        })
+    });
+    c.bench_function("sdf_load_barn_1", |b| {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/maps/barn/world_1.world");
+        b.iter(|| black_box(load_map(&path).expect("BARN").world.obstacles().len()))
+    });
+    let params = prm_ddpg::worldgen::GenParams::default();
+    for kind in prm_ddpg::worldgen::WorldKind::ALL {
+        let mut seed = 0u64;
+        c.bench_function(&format!("generate_{}", kind.name()), |b| {
+            b.iter(|| {
+                seed += 1;
+                black_box(prm_ddpg::worldgen::generate(kind, seed, &params, "bench").expect("world").attempt)
+            })
+        });
+    }
 }
 
 criterion_group! {

@@ -27,5 +27,6 @@ pub mod robot;
 pub mod sim;
 pub mod train;
 pub mod world;
+pub mod worldgen;
 
 pub use error::{Error, Result};

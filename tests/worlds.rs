@@ -9,6 +9,8 @@ use prm_ddpg::maps::load_map;
 use prm_ddpg::sim::{barn, npy, sdf};
 use prm_ddpg::world::Obstacle;
 
+mod common;
+
 fn barn_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/maps/barn")
 }
@@ -179,6 +181,61 @@ fn hostile_npy_files_give_errors() {
     assert!(npy::read_cells(&big).unwrap_err().to_string().contains("larger than"));
 }
 
+mod generated {
+    use prm_ddpg::planning::{ReferenceConfig, reference_path};
+    use prm_ddpg::worldgen::{GenParams, WorldKind, generate};
+
+    /// Seeds per kind in the solvability test.
+    const SEEDS: u64 = 20;
+
+    #[test]
+    fn same_seed_same_bytes_and_different_seeds_differ() {
+        for kind in WorldKind::ALL {
+            let p = GenParams::default();
+            let a = generate(kind, 7, &p, "w").unwrap();
+            let b = generate(kind, 7, &p, "w").unwrap();
+            assert_eq!(a.toml, b.toml, "{kind:?}");
+            let c = generate(kind, 8, &p, "w").unwrap();
+            assert_ne!(a.toml, c.toml, "{kind:?}");
+        }
+    }
+
+    #[test]
+    fn twenty_seeds_per_kind_are_all_solvable() {
+        for kind in WorldKind::ALL {
+            let p = GenParams::default();
+            let mut obstacles = 0;
+            for seed in 0..SEEDS {
+                let g = generate(kind, seed, &p, "w").unwrap();
+                // Independently of the generator: the written file, loaded again, is solvable.
+                let map = prm_ddpg::maps::parse_toml_map(&g.toml, std::path::Path::new("w.toml")).unwrap();
+                let (s, goal) = (map.start.unwrap(), map.goal.unwrap());
+                let plan = reference_path(&map.world, p.radius, &s, &goal, &ReferenceConfig::default()).unwrap();
+                assert!(plan.status.is_solved(), "{kind:?} seed {seed}: {}", plan.status);
+                obstacles += map.world.obstacles().len();
+            }
+            assert!(obstacles >= 10 * SEEDS as usize, "{kind:?}: only {obstacles} obstacles over {SEEDS} worlds");
+        }
+    }
+
+    #[test]
+    fn bad_parameters_name_the_option() {
+        let p = GenParams { door_width: 0.3, ..GenParams::default() };
+        let err = generate(WorldKind::Rooms, 1, &p, "w").unwrap_err().to_string();
+        assert!(err.contains("--door-width") && err.contains("0.45"), "{err}");
+        let p = GenParams { density: 0.9, ..GenParams::default() };
+        assert!(generate(WorldKind::Forest, 1, &p, "w").unwrap_err().to_string().contains("--density"));
+        let p = GenParams { width: f64::NAN, ..GenParams::default() };
+        assert!(generate(WorldKind::Maze, 1, &p, "w").unwrap_err().to_string().contains("--width"));
+        let p = GenParams { passage: 0.2, ..GenParams::default() };
+        assert!(generate(WorldKind::Maze, 1, &p, "w").unwrap_err().to_string().contains("--passage"));
+        // An impossible forest fails after a bounded number of drafts, with a message.
+        let p = GenParams { density: 0.35, radius: 1.5, width: 12.0, height: 12.0, ..GenParams::default() };
+        let err = generate(WorldKind::Forest, 1, &p, "w").unwrap_err().to_string();
+        assert!(err.contains("drafts") || err.contains("--passage"), "{err}");
+    }
+}
+
 mod fast_reference {
     use super::*;
     use prm_ddpg::planning::{ReferenceConfig, reference_path, reference_path_outlines};
@@ -238,5 +295,90 @@ mod fast_reference {
                 }
             }
         }
+    }
+}
+
+mod fast_reference_on_generated {
+    use prm_ddpg::planning::{ReferenceConfig, reference_path, reference_path_outlines};
+    use prm_ddpg::world::Obstacle;
+    use prm_ddpg::worldgen::{GenParams, WorldKind, generate};
+
+    /// Seeds per kind; small maps so the outline method stays quick.
+    const SEEDS: u64 = 6;
+
+    #[test]
+    fn tangent_reference_matches_the_outline_method_on_generated_worlds() {
+        let cfg = ReferenceConfig::default();
+        let p = GenParams { width: 10.0, height: 8.0, room: 3.0, ..GenParams::default() };
+        for kind in WorldKind::ALL {
+            for seed in 0..SEEDS {
+                let g = generate(kind, seed, &p, "w").unwrap();
+                let m = &g.map;
+                let (s, goal) = (m.start.unwrap(), m.goal.unwrap());
+                let largest = m
+                    .world
+                    .obstacles()
+                    .iter()
+                    .map(|o| if let Obstacle::Circle { radius, .. } = o { *radius } else { 0.0 })
+                    .fold(0.0, f64::max);
+                for r in [0.2, 0.1] {
+                    let new = reference_path(&m.world, r, &s, &goal, &cfg).unwrap();
+                    let old = reference_path_outlines(&m.world, r, &s, &goal, &cfg).unwrap();
+                    assert_eq!(new.status, old.status, "{kind:?} seed {seed} radius {r}");
+                    let (Some(a), Some(b)) = (new.path, old.path) else { continue };
+                    // Outline error bound with a generous total turning of 4 pi.
+                    let delta = (largest + r) * (1.0 / (std::f64::consts::PI / cfg.sides as f64).cos() - 1.0);
+                    let tol = delta * 4.0 * std::f64::consts::PI + 1e-6;
+                    assert!(
+                        (a.length() - b.length()).abs() <= tol,
+                        "{kind:?} seed {seed} radius {r}: new {} old {} (tolerance {tol})",
+                        a.length(),
+                        b.length()
+                    );
+                }
+            }
+        }
+    }
+}
+
+mod command_line {
+    use super::common::{fails_with, succeeds, write};
+    use super::*;
+
+    #[test]
+    fn map_info_plan_and_generate_take_worlds() {
+        let world = barn_dir().join("world_1.world");
+        let world = world.to_str().unwrap();
+        let out = succeeds(&["map", "info", world]);
+        assert!(out.contains("9 m x 17 m, 237 obstacles") && out.contains("start (4.5, 5)"), "{out}");
+        let out = succeeds(&["plan", "--map", world, "--planner", "reference"]);
+        assert!(out.contains("solved"), "{out}");
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::create_dir(dir.path().join("again")).unwrap();
+        let (a, b) = (dir.path().join("w.toml"), dir.path().join("again/w.toml"));
+        for out in [&a, &b] {
+            let said = succeeds(&["map", "generate", "--kind", "maze", "--seed", "5", "--out", out.to_str().unwrap()]);
+            assert!(said.contains("maze 20 m x 15 m"), "{said}");
+        }
+        let text = std::fs::read_to_string(&a).unwrap();
+        assert!(text == std::fs::read_to_string(&b).unwrap(), "same seed, different files");
+        assert!(!text.contains("00000000"), "coordinates are not rounded: {text}");
+        succeeds(&["map", "info", a.to_str().unwrap()]);
+        let out = dir.path().join("c.toml");
+        let out = out.to_str().unwrap();
+        fails_with(
+            &["map", "generate", "--kind", "jungle", "--seed", "1", "--out", out],
+            &["unknown world kind", "forest"],
+        );
+        fails_with(
+            &["map", "generate", "--kind", "rooms", "--seed", "1", "--out", out, "--door-width", "0.2"],
+            &["--door-width", "0.45"],
+        );
+        let bad = write(
+            dir.path(),
+            "bad.world",
+            "<sdf><world><model name='rock'><static>1</static><link><collision><geometry><mesh/></geometry></collision></link></model></world></sdf>",
+        );
+        fails_with(&["map", "info", &bad], &["bad.world", "rock", "<mesh>"]);
     }
 }

@@ -1,4 +1,5 @@
-//! `prm-ddpg map info|render`: look at a map before training or planning on it.
+//! `prm-ddpg map info|render|generate`: look at a map before training or planning on it, or
+//! write a random one.
 
 use std::path::PathBuf;
 
@@ -10,13 +11,14 @@ use crate::lidar::{Lidar, LidarConfig};
 use crate::maps::load_map;
 use crate::plot::{Layer, Scene, render};
 use crate::robot::RobotConfig;
+use crate::worldgen::{GenParams, WorldKind};
 
 /// `map` subcommands.
 #[derive(Debug, Subcommand)]
 pub enum MapCommand {
     /// Print size, obstacle count, free area and whether start and goal are free.
     Info {
-        /// Map file (.toml or ROS .yaml) or built-in name (fe, se).
+        /// Map file (.toml, ROS .yaml or Gazebo .world) or built-in name (fe, se).
         map: String,
         /// Robot radius used for the start/goal check, metres.
         #[arg(long, default_value_t = RobotConfig::default().radius)]
@@ -36,6 +38,44 @@ pub enum MapCommand {
         #[arg(long, default_value_t = LidarConfig::default().beams)]
         beams: usize,
     },
+    /// Write a random world (forest, rooms, maze, mixed) as a TOML map whose start and goal
+    /// are joined by a path for a robot of --radius; the same seed writes the same file.
+    Generate(GenerateArgs),
+}
+
+/// `map generate` options; each kind reads the ones `worldgen::GenParams` says.
+#[derive(Debug, clap::Args)]
+pub struct GenerateArgs {
+    /// forest, rooms, maze or mixed.
+    #[arg(long)]
+    kind: WorldKind,
+    /// Seed of the world; a draft without a path is redrawn from a stream derived from it.
+    #[arg(long)]
+    seed: u64,
+    /// The TOML map to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Map width, metres.
+    #[arg(long, default_value_t = GenParams::default().width)]
+    width: f64,
+    /// Map height, metres.
+    #[arg(long, default_value_t = GenParams::default().height)]
+    height: f64,
+    /// Robot radius the path is guaranteed for, metres.
+    #[arg(long, default_value_t = GenParams::default().radius)]
+    radius: f64,
+    /// forest, mixed: fraction of the area covered by clutter.
+    #[arg(long, default_value_t = GenParams::default().density)]
+    density: f64,
+    /// rooms, mixed: door width, metres.
+    #[arg(long, default_value_t = GenParams::default().door_width)]
+    door_width: f64,
+    /// rooms, mixed: corridor width; maze: passage width, metres.
+    #[arg(long, default_value_t = GenParams::default().passage)]
+    passage: f64,
+    /// rooms, mixed: typical room width, metres.
+    #[arg(long, default_value_t = GenParams::default().room)]
+    room: f64,
 }
 
 /// Runs a `map` subcommand.
@@ -43,7 +83,35 @@ pub fn run(cmd: MapCommand) -> Result<()> {
     match cmd {
         MapCommand::Info { map, radius } => info(&map, radius),
         MapCommand::Render { map, out, pose, beams } => render_map(&map, &out, pose.as_deref(), beams),
+        MapCommand::Generate(args) => generate(&args),
     }
+}
+
+fn generate(a: &GenerateArgs) -> Result<()> {
+    let params = GenParams {
+        width: a.width,
+        height: a.height,
+        radius: a.radius,
+        density: a.density,
+        door_width: a.door_width,
+        passage: a.passage,
+        room: a.room,
+    };
+    let name = a.out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "generated".into());
+    let world = crate::worldgen::generate(a.kind, a.seed, &params, &name)?;
+    crate::rl::checkpoint::write_atomic(&a.out, world.toml.as_bytes())?;
+    println!(
+        "wrote {} ({} {} m x {} m, {} obstacles, draft {}, reference path {:.2} m for radius {} m)",
+        a.out.display(),
+        a.kind.name(),
+        a.width,
+        a.height,
+        world.map.world.obstacles().len(),
+        world.attempt,
+        world.reference_length,
+        a.radius
+    );
+    Ok(())
 }
 
 fn info(map_arg: &str, radius: f64) -> Result<()> {

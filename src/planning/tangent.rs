@@ -335,7 +335,7 @@ const START: Node = 0;
 const GOAL: Node = 1;
 
 fn disc_of(node: Node) -> Option<(usize, Real)> {
-    (node >= 2).then(|| (((node - 2) / 2) as usize, if node % 2 == 0 { 1.0 } else { -1.0 }))
+    (node >= 2).then(|| (((node - 2) / 2) as usize, if node.is_multiple_of(2) { 1.0 } else { -1.0 }))
 }
 
 /// A directed tangent `from -> to` as one hash key.

@@ -150,6 +150,14 @@ pub fn parse_sdf_world(text: &str, path: &Path) -> Result<SdfWorld> {
             // The ground (or a model with no collision at all): nothing the lidar sees.
             continue;
         }
+        if let Some((_, other)) =
+            shapes.iter().find(|(_, s)| !matches!(s.tag_name().name(), "cylinder" | "box" | "plane"))
+        {
+            return Err(problem(format!(
+                "collision geometry <{}> cannot be read (only cylinder, box and plane can)",
+                other.tag_name().name()
+            )));
+        }
         if !matches!(child_text(model, "static"), Some("1" | "true")) {
             return Err(problem("not static (<static>1</static>): only fixed obstacles can be read".into()));
         }
