@@ -176,7 +176,7 @@ mod tests {
     /// A version-1 file as numpy writes it.
     pub(crate) fn npy(header: &str, data: &[i64]) -> Vec<u8> {
         let mut h = header.to_string();
-        while (MAGIC.len() + 4 + h.len() + 1) % 64 != 0 {
+        while !(MAGIC.len() + 4 + h.len() + 1).is_multiple_of(64) {
             h.push(' ');
         }
         h.push('\n');
