@@ -76,19 +76,22 @@ fn bench_planning(c: &mut Criterion) {
             black_box(reference_path_outlines(world, RADIUS, &start, &goal, &reference_config).expect("ref").status)
         })
     });
-    // A BARN world (237 cylinders), BARN's query: the tangent method and the outline method it
-    // replaced, measured in the same run.
-    let barn = load_map(&Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/maps/barn/world_1.world")).expect("BARN");
-    let (start, goal) = (barn.start.expect("start"), barn.goal.expect("goal"));
-    let world = &barn.world;
-    c.bench_function("reference_barn_1", |b| {
-        b.iter(|| black_box(reference_path(world, RADIUS, &start, &goal, &reference_config).expect("ref").status))
-    });
-    c.bench_function("reference_outlines_barn_1", |b| {
-        b.iter(|| {
-            black_box(reference_path_outlines(world, RADIUS, &start, &goal, &reference_config).expect("ref").status)
-        })
-    });
+    // BARN worlds 1 (237 cylinders) and 250 (365), BARN's query: the tangent method and the
+    // outline method it replaced, measured in the same run.
+    for n in [1, 250] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("configs/maps/barn/world_{n}.world"));
+        let barn = load_map(&path).expect("BARN");
+        let (start, goal) = (barn.start.expect("start"), barn.goal.expect("goal"));
+        let world = &barn.world;
+        c.bench_function(&format!("reference_barn_{n}"), |b| {
+            b.iter(|| black_box(reference_path(world, RADIUS, &start, &goal, &reference_config).expect("ref").status))
+        });
+        c.bench_function(&format!("reference_outlines_barn_{n}"), |b| {
+            b.iter(|| {
+                black_box(reference_path_outlines(world, RADIUS, &start, &goal, &reference_config).expect("ref").status)
+            })
+        });
+    }
     c.bench_function("sdf_load_barn_1", |b| {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/maps/barn/world_1.world");
         b.iter(|| black_box(load_map(&path).expect("BARN").world.obstacles().len()))
