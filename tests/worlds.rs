@@ -108,6 +108,10 @@ fn hostile_world_files_give_errors_naming_file_and_model() {
         (world_with(&plain.replace("<pose>0 5 0 0 0 0</pose>", "<pose>0 5 0</pose>")), "6 finite numbers"),
         (world_with(&plain.replace("<pose>0 5 0 0 0 0</pose>", "<pose>0 5 0 0.5 0 0</pose>")), "tilted"),
         (world_with(&plain.replace("<static>1</static>", "")), "not static"),
+        (
+            world_with(&format!("{plain}<state><model name='unit_cylinder_7'><scale>0 0 1</scale></model></state>")),
+            "greater than 0",
+        ),
         (world_with("<include><uri>model://tree</uri></include>"), "model://tree"),
         (world_with(&plain.replace("<box>", "")).replace("</world>", ""), "not well-formed XML"),
         (

@@ -1,5 +1,9 @@
 //! The reference: the length of the shortest collision-free path, to judge every method by.
 //!
+//! [`reference_path`] computes it exactly from tangents and arcs (module `tangent`); what
+//! follows describes the outline method, [`reference_path_outlines`], which it replaced as the
+//! default and keeps as its fallback and cross-check.
+//!
 //! A shortest path for a disc of radius `r` is a shortest path for a point among the obstacles
 //! grown by `r` (their Minkowski sums with the disc) inside the map shrunk by `r`. It is taut:
 //! straight segments between points where it wraps around grown obstacles. We replace each

@@ -260,6 +260,8 @@ struct DiscGrid {
 impl DiscGrid {
     /// Largest number of buckets.
     const MAX_CELLS: usize = 1 << 20;
+    /// Smallest bucket side, metres (all discs point-sized and at one place).
+    const MIN_CELL: Real = 1e-6;
 
     fn new(discs: &[(Point, Real)]) -> Self {
         let mut lo = Point::new(Real::INFINITY, Real::INFINITY);
@@ -276,7 +278,7 @@ impl DiscGrid {
         }
         let span = hi - lo;
         let min_cell = (span.x * span.y / Self::MAX_CELLS as Real).sqrt();
-        let cell = (2.0 * max_rho).max(min_cell).max(1e-6);
+        let cell = (2.0 * max_rho).max(min_cell).max(Self::MIN_CELL);
         let nx = ((span.x / cell).floor() as usize + 1).min(Self::MAX_CELLS);
         let ny = ((span.y / cell).floor() as usize + 1).min(Self::MAX_CELLS / nx).max(1);
         let mut grid = Self { lo, cell, nx, ny, cells: vec![Vec::new(); nx * ny], max_rho };

@@ -44,6 +44,9 @@ pub const FRAME_MARGIN: Real = 2.0;
 pub const MAX_TILT: Real = 1e-3;
 /// Yaws this close to a multiple of 90 degrees give an axis-aligned rectangle, radians.
 const AXIS_YAW_TOLERANCE: Real = 1e-9;
+/// Largest difference between a cylinder's x and y scale that still leaves a circle (a
+/// rounding error in a saved `<scale>`, not a stretch).
+const ROUND_SCALE_TOLERANCE: Real = 1e-12;
 
 /// A loaded SDF world: the map and where it sits relative to the file's coordinates.
 #[derive(Debug, Clone)]
@@ -171,6 +174,9 @@ pub fn parse_sdf_world(text: &str, path: &Path) -> Result<SdfWorld> {
             Some(text) => numbers::<3>(text).map_err(|m| problem(format!("<scale> {m}")))?,
             None => [1.0; 3],
         };
+        if !scale.iter().all(|v| *v > 0.0) {
+            return Err(problem(format!("<scale> {scale:?}: every factor must be greater than 0")));
+        }
         for (local, shape) in shapes {
             let kind = shape.tag_name().name();
             if kind == "plane" {
@@ -180,7 +186,7 @@ pub fn parse_sdf_world(text: &str, path: &Path) -> Result<SdfWorld> {
             let obstacle = match kind {
                 "cylinder" => {
                     let r = positive(shape, "radius").map_err(&problem)?;
-                    if (scale[0] - scale[1]).abs() > 1e-12 {
+                    if (scale[0] - scale[1]).abs() > ROUND_SCALE_TOLERANCE {
                         return Err(problem(format!(
                             "<scale> {} {} stretches the cylinder into an ellipse, which cannot be read",
                             scale[0], scale[1]

@@ -41,6 +41,8 @@ pub const MAX_SIDE: Real = 200.0;
 /// Free space required beyond the robot's diameter in every door and passage, metres, so the
 /// guaranteed path does not depend on a nanometre.
 pub const PASSAGE_SLACK: Real = 0.05;
+/// Largest robot radius accepted, metres (a robot this big needs a bigger map, not a world).
+pub const MAX_RADIUS: Real = 2.0;
 /// Largest number of obstacles a generated world may have.
 pub const MAX_GENERATED_OBSTACLES: usize = 20_000;
 
