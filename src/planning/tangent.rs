@@ -40,8 +40,9 @@ use crate::world::{Obstacle, World};
 
 /// Largest number of discs searched; beyond it the caller reports the map as too large.
 pub const MAX_DISCS: usize = 20_000;
-/// Largest number of states pushed in one search (memory about 64 bytes each).
-pub const MAX_PUSHED: usize = 20_000_000;
+/// Largest number of states pushed in one search: about 72 bytes each, so at most about
+/// 360 MB; BARN worlds push a few thousand.
+pub const MAX_PUSHED: usize = 5_000_000;
 /// Angles this close to the end of a free arc count as on it, radians: tangents along a
 /// rectangle's side leave its corner disc exactly at the end of the corner's quarter arc.
 const ANGLE_TOLERANCE: Real = 1e-9;
