@@ -207,7 +207,7 @@ pub fn round(v: Real) -> Real {
     (v * STEPS_PER_METRE).round() / STEPS_PER_METRE
 }
 
-/// A rectangle with rounded corners `[x0, y0]..[x1, y1]` (any order).
+/// The rectangle between corners `[x0, y0]` and `[x1, y1]` (any order), coordinates rounded.
 pub fn rect(x0: Real, y0: Real, x1: Real, y1: Real) -> Obstacle {
     Obstacle::Rect { min: [round(x0.min(x1)), round(y0.min(y1))], max: [round(x0.max(x1)), round(y0.max(y1))] }
 }
