@@ -13,7 +13,7 @@
 //! | the two jobs | [`train`], [`eval`] |
 //! | what both jobs share | [`experiment`] |
 //! | the experiment file | [`config`] |
-//! | controllers, learning, the RL environment | [`drive`], [`rl`], [`env`] |
+//! | controllers, learning, the RL environment, generated worlds | [`drive`], [`rl`], [`env`], [`worldgen`] |
 //! | global planners; drawing | [`planning`], [`plot`] |
 //! | the simulated world | [`sim`] |
 //! | leaves | [`validate`], [`io`], [`error`], [`rng`], [`stats`], [`run_dir`] |
@@ -35,5 +35,6 @@ pub mod sim;
 pub mod stats;
 pub mod train;
 pub mod validate;
+pub mod worldgen;
 
 pub use error::{Error, Result};

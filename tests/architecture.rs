@@ -11,7 +11,7 @@ const LAYERS: [&[&str]; 8] = [
     &["error", "validate", "io", "rng", "stats", "run_dir"],
     &["sim"],
     &["planning", "plot"],
-    &["env", "rl", "drive"],
+    &["env", "rl", "drive", "worldgen"],
     &["config"],
     &["experiment"],
     &["train", "eval"],
