@@ -64,7 +64,7 @@ fn bench_training(c: &mut Criterion) {
             let summary = train(
                 cfg,
                 Path::new("bench.toml"),
-                &RunOptions { out: dir.path().join("run"), resume: false, quiet: true },
+                &RunOptions { out: dir.path().join("run"), resume: false, quiet: true, stop: None },
             )
             .expect("training");
             black_box(summary.updates)

@@ -84,6 +84,15 @@ pub enum Error {
     /// A numerical fault (NaN or infinity) stopped a computation.
     #[error("numerical fault: {0}")]
     Numerical(String),
+    /// The user stopped the command (Ctrl-C, SIGTERM, SIGHUP) after it saved its work; the
+    /// message says how to continue, and the process exits with `exit_code` (128 + signal).
+    #[error("{message}")]
+    Interrupted {
+        /// Exit status: 130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP.
+        exit_code: u8,
+        /// What was saved and how to continue.
+        message: String,
+    },
     /// A fault inside prm-ddpg itself, not in any input (a value that cannot be encoded, an
     /// invariant that does not hold). The message says what; please report it.
     #[error("internal error (please report it): {0}")]

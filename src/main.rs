@@ -7,6 +7,10 @@ fn main() -> std::process::ExitCode {
     let cli = prm_ddpg::cli::Cli::parse();
     match prm_ddpg::cli::run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(prm_ddpg::Error::Interrupted { exit_code, message }) => {
+            eprintln!("{message}");
+            std::process::ExitCode::from(exit_code)
+        }
         Err(e) => {
             eprintln!("error: {e}");
             std::process::ExitCode::FAILURE

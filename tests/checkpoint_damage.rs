@@ -58,7 +58,7 @@ impl Run {
         let out = dir.path().join("run");
         let mut cfg = ExperimentConfig::load(&cfg_path).unwrap();
         edit(&mut cfg);
-        train(cfg, &cfg_path, &RunOptions { out: out.clone(), resume: false, quiet: true }).unwrap();
+        train(cfg, &cfg_path, &RunOptions { out: out.clone(), resume: false, quiet: true, stop: None }).unwrap();
         let good = std::fs::read(out.join("checkpoint.bin")).unwrap();
         Run { _dir: dir, cfg_path, out, good }
     }
@@ -73,7 +73,8 @@ impl Run {
         std::fs::write(self.ckpt(), bytes).unwrap();
         let mut cfg = ExperimentConfig::load(&self.cfg_path).unwrap();
         cfg.train.max_steps = 480;
-        let r = train(cfg, &self.cfg_path, &RunOptions { out: self.out.clone(), resume: true, quiet: true });
+        let r =
+            train(cfg, &self.cfg_path, &RunOptions { out: self.out.clone(), resume: true, quiet: true, stop: None });
         let msg = match r {
             Err(e @ Error::Checkpoint { .. }) => e.to_string(),
             Err(e) => panic!("{what}: wrong kind of error: {e}"),
@@ -193,7 +194,7 @@ fn truncated_padded_and_flipped_files_are_refused() {
     assert!(run.policy_refused(&flip(parts[1].1 + 7), "policy flip").contains("`agent.actor` is damaged"));
     // The good checkpoint still resumes after all that.
     let cfg = ExperimentConfig::load(&run.cfg_path).unwrap();
-    train(cfg, &run.cfg_path, &RunOptions { out: run.out.clone(), resume: true, quiet: true }).unwrap();
+    train(cfg, &run.cfg_path, &RunOptions { out: run.out.clone(), resume: true, quiet: true, stop: None }).unwrap();
 }
 
 #[test]

@@ -28,7 +28,7 @@ fn run(
 ) -> prm_ddpg::Result<prm_ddpg::train::TrainSummary> {
     let mut cfg = ExperimentConfig::load(cfg_path)?;
     edit(&mut cfg);
-    train(cfg, cfg_path, &RunOptions { out: out.to_path_buf(), resume, quiet: true })
+    train(cfg, cfg_path, &RunOptions { out: out.to_path_buf(), resume, quiet: true, stop: None })
 }
 
 /// Every part of a checkpoint except the config copy (whose stopping keys may differ).

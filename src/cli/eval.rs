@@ -85,6 +85,8 @@ fn slug(name: &str) -> String {
 /// Runs `eval`.
 pub fn run(args: EvalArgs) -> Result<()> {
     let methods = Method::parse_list(&args.methods)?;
+    // Printed with the results, after the files are written.
+    let mut policy_line = None;
     let (agent, mut cfg) = match &args.checkpoint {
         Some(path) => {
             let file = resolve_policy(path)?;
@@ -99,7 +101,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
                 other => other,
             })?;
             let at = step.map(|s| format!(", saved at training step {s}")).unwrap_or_default();
-            super::say!("policy {}{at}", file.display())?;
+            policy_line = Some(format!("policy {}{at}", file.display()));
             (Some(agent), cfg)
         }
         None => (None, ExperimentConfig::default()),
@@ -150,6 +152,9 @@ pub fn run(args: EvalArgs) -> Result<()> {
     // not cost them.
     let outputs = Outputs { figures: !args.no_figures, trajectories: args.trajectories };
     let written = write_outputs(&eval, &out, outputs)?;
+    if let Some(line) = policy_line {
+        super::say!("{line}")?;
+    }
     super::write_stdout(format_args!("{}", eval.report.markdown()))?;
     for t in &eval.timing {
         if let Some(m) = t.planning_time_s.median {

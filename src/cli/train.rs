@@ -1,12 +1,14 @@
 //! `prm-ddpg train`: train a DDPG agent as an experiment file says.
 
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::Args;
 
 use crate::error::{Error, Result};
 use crate::run_dir::{CHECKPOINT_FILE, CONFIG_FILE};
-use crate::train::{RunOptions, train};
+use crate::train::{RunOptions, StopReason, train};
 
 /// Arguments of `train`.
 #[derive(Debug, Args)]
@@ -27,6 +29,57 @@ pub struct TrainArgs {
     /// No progress bar; print only the final summary.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// The signals that stop `train` cleanly, and which one came.
+struct StopSignals {
+    /// Set by the first SIGINT, SIGTERM or SIGHUP; the loop checks it every step.
+    stop: Arc<AtomicBool>,
+    /// One flag per signal, in the order of [`STOP_SIGNALS`].
+    which: Vec<Arc<AtomicBool>>,
+}
+
+/// Signals that stop training cleanly, with the exit status each ends the process with
+/// (128 + the signal's number, as shells report it).
+#[cfg(unix)]
+const STOP_SIGNALS: [(i32, u8); 3] =
+    [(signal_hook::consts::SIGINT, 130), (signal_hook::consts::SIGTERM, 143), (signal_hook::consts::SIGHUP, 129)];
+
+impl StopSignals {
+    /// Registers the handlers: the first signal sets the flags (the loop finishes its step and
+    /// writes a checkpoint); a second one, while the first is being honoured, ends the process
+    /// at once with that signal's status.
+    #[cfg(unix)]
+    fn install() -> Result<Self> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let mut which = Vec::new();
+        for (signal, code) in STOP_SIGNALS {
+            let flag = Arc::new(AtomicBool::new(false));
+            let registered = signal_hook::flag::register_conditional_shutdown(signal, i32::from(code), stop.clone())
+                .and_then(|_| signal_hook::flag::register(signal, stop.clone()))
+                .and_then(|_| signal_hook::flag::register(signal, flag.clone()));
+            registered.map_err(|e| Error::internal(format!("cannot install the handler of signal {signal}: {e}")))?;
+            which.push(flag);
+        }
+        Ok(Self { stop, which })
+    }
+
+    /// Where there are no such signals: a flag nothing sets.
+    #[cfg(not(unix))]
+    fn install() -> Result<Self> {
+        Ok(Self { stop: Arc::new(AtomicBool::new(false)), which: Vec::new() })
+    }
+
+    /// The exit status for the signal that came (130, as for SIGINT, if none is recorded).
+    fn exit_code(&self) -> u8 {
+        #[cfg(unix)]
+        for (flag, (_, code)) in self.which.iter().zip(STOP_SIGNALS) {
+            if flag.load(Ordering::Relaxed) {
+                return code;
+            }
+        }
+        130
+    }
 }
 
 /// Runs `train`.
@@ -62,7 +115,21 @@ pub fn run(args: TrainArgs) -> Result<()> {
             args.config.display()
         )?;
     }
-    let s = train(cfg, &args.config, &RunOptions { out: out.clone(), resume, quiet: args.quiet })?;
+    let signals = StopSignals::install()?;
+    let opts = RunOptions { out: out.clone(), resume, quiet: args.quiet, stop: Some(signals.stop.clone()) };
+    let s = train(cfg, &args.config, &opts)?;
+    if s.reason == StopReason::Interrupted {
+        return Err(Error::Interrupted {
+            exit_code: signals.exit_code(),
+            message: format!(
+                "interrupted at step {} ({} episodes): checkpoint written to {}; continue with\n  prm-ddpg train --resume {}",
+                s.steps,
+                s.episodes,
+                out.join(CHECKPOINT_FILE).display(),
+                out.display()
+            ),
+        });
+    }
     let eval = s
         .last_eval
         .map(|e| {

@@ -27,6 +27,8 @@ mod logs;
 mod state;
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use rand::Rng;
@@ -60,6 +62,8 @@ pub enum StopReason {
     MeanReward,
     /// `train.stop_success_rate` reached.
     SuccessRate,
+    /// Stopped on request ([`RunOptions::stop`]: Ctrl-C, SIGTERM, SIGHUP) after a checkpoint.
+    Interrupted,
 }
 
 /// Summary of a finished (or stopped) run.
@@ -88,6 +92,9 @@ pub struct RunOptions {
     pub resume: bool,
     /// No progress bar.
     pub quiet: bool,
+    /// Set (by a signal handler, say) to stop cleanly: the loop finishes its step, writes a
+    /// checkpoint and returns with [`StopReason::Interrupted`].
+    pub stop: Option<Arc<AtomicBool>>,
 }
 
 /// Trains as configured, writing into `opts.out`; see the module docs.
@@ -96,11 +103,11 @@ pub fn train(cfg: ExperimentConfig, config_path: &Path, opts: &RunOptions) -> Re
     let worlds = load_train_worlds(&cfg, config_path)?;
     let mut trainer =
         if opts.resume { Trainer::resume(cfg, worlds, &opts.out)? } else { Trainer::fresh(cfg, worlds, &opts.out)? };
-    trainer.run(opts.quiet)
+    trainer.run(opts.quiet, opts.stop.as_deref())
 }
 
 impl Trainer {
-    pub(super) fn run(&mut self, quiet: bool) -> Result<TrainSummary> {
+    pub(super) fn run(&mut self, quiet: bool, stop: Option<&AtomicBool>) -> Result<TrainSummary> {
         let started = Instant::now();
         let tc = self.cfg.train.clone();
         let n = tc.n_envs;
@@ -117,6 +124,9 @@ impl Trainer {
         let mut last_log = (Instant::now(), self.state.steps);
         let reason = loop {
             // Stop?
+            if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                break StopReason::Interrupted;
+            }
             if let Some(r) = self.stop_reason() {
                 break r;
             }
@@ -227,6 +237,19 @@ impl Trainer {
         logs.flush()?;
         self.state.interval = interval;
         self.checkpoint().map_err(|e| self.stopped(e))?;
+        if reason == StopReason::Interrupted {
+            // Stopped by the user: the checkpoint is written, and the run resumes from it exactly;
+            // the final evaluation waits for the run's real end.
+            bar.finish_and_clear();
+            return Ok(TrainSummary {
+                steps: self.state.steps,
+                episodes: self.state.episodes,
+                updates: self.agent.updates(),
+                reason,
+                last_eval: self.state.last_eval,
+                seconds: started.elapsed().as_secs_f64(),
+            });
+        }
         // The final evaluation, where the loop did not just run one, stays out of the
         // resumable state and of eval.csv, so that stopping here and resuming later gives the
         // same run as never stopping. It goes to final_eval.json, and to best.bin when no
@@ -296,7 +319,7 @@ mod tests {
         let worlds = load_train_worlds(cfg, path)?;
         let mut t = Trainer::fresh(cfg.clone(), worlds, out)?;
         t.fault = fault;
-        t.run(true)
+        t.run(true, None)
     }
 
     /// Every part of the checkpoint in `dir` but the config copy (its max_steps may differ).
@@ -353,7 +376,7 @@ mod tests {
         // The kept checkpoint resumes (no fault now) to the end of the run.
         let out = dir.path().join("WeightsBeforeCheckpoint");
         let worlds = load_train_worlds(&cfg, &path).unwrap();
-        let summary = Trainer::resume(cfg.clone(), worlds, &out).unwrap().run(true).unwrap();
+        let summary = Trainer::resume(cfg.clone(), worlds, &out).unwrap().run(true, None).unwrap();
         assert_eq!(summary.steps, 1200);
         Agent::load(&out.join(BEST_FILE), 11, &cfg.agent).unwrap().check_finite().unwrap();
     }

@@ -1,0 +1,150 @@
+//! Regressions from a hostile run (issue 13): each test fails on the build before its fix.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use prm_ddpg::config::ExperimentConfig;
+use prm_ddpg::experiment::load_policy_at;
+use prm_ddpg::io::{Bundle, DirLock};
+use prm_ddpg::train::{RunOptions, train};
+
+mod common;
+
+use common::{experiment, small_experiment};
+
+fn run(cfg_path: &Path, out: &Path, resume: bool, max_steps: u64) -> prm_ddpg::train::TrainSummary {
+    let mut cfg = ExperimentConfig::load(cfg_path).unwrap();
+    cfg.train.max_steps = max_steps;
+    train(cfg, cfg_path, &RunOptions { out: out.to_path_buf(), resume, quiet: true, stop: None }).unwrap()
+}
+
+/// Regression: with `train.eval_interval = 0`, a run stopped at N and resumed to N + M kept the
+/// `best.bin` of step N, which `eval` then preferred.
+#[test]
+fn without_periodic_evaluations_best_bin_is_the_final_policy_after_a_resume() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = experiment(dir.path(), &small_experiment(&[]));
+    let out = dir.path().join("run");
+    run(&cfg, &out, false, 400);
+    assert_eq!(load_policy_at(&out.join("best.bin")).unwrap().2, Some(400));
+    run(&cfg, &out, true, 1200);
+    assert_eq!(load_policy_at(&out.join("best.bin")).unwrap().2, Some(1200));
+    // eval says which file it loaded and its step.
+    let text = common::succeeds(&[
+        "eval",
+        "--checkpoint",
+        out.to_str().unwrap(),
+        "--map",
+        "fe",
+        "--methods",
+        "ddpg",
+        "--no-figures",
+        "--out",
+        dir.path().join("eval").to_str().unwrap(),
+    ]);
+    assert!(text.contains("best.bin, saved at training step 1200"), "{text}");
+}
+
+/// Regression: two `train` processes into one directory both ran and mixed their files.
+#[test]
+fn a_locked_run_directory_is_refused_with_the_holders_pid() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = experiment(dir.path(), &small_experiment(&[]));
+    let out = dir.path().join("run");
+    std::fs::create_dir_all(&out).unwrap();
+    let lock = DirLock::acquire(&out, "train").unwrap();
+    let pid = std::process::id().to_string();
+    common::fails_with(
+        &["train", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"],
+        &["in use by another train", &pid],
+    );
+    assert!(!out.join("checkpoint.bin").exists() && !out.join("config.toml").exists());
+    drop(lock);
+    common::succeeds(&["train", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
+}
+
+/// Regression: a full standard output made `map info` exit 101 ("failed printing to stdout").
+#[cfg(target_os = "linux")]
+#[test]
+fn a_full_stdout_is_an_error_not_a_panic() {
+    let full = std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_prm-ddpg")).args(["map", "info", "fe"]).stdout(full).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("standard output") && !err.contains("panicked"), "{err}");
+}
+
+/// Regression: `eval ... | head -1` was killed by SIGPIPE before it wrote its files.
+#[test]
+fn eval_writes_its_files_even_when_the_reader_is_gone() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("eval");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_prm-ddpg"))
+        .args(["eval", "--map", "fe", "--methods", "prm", "--runs", "1", "--no-figures", "--out"])
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take()); // the reader closes the pipe before anything is printed
+    let t = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        assert!(t.elapsed() < common::TERMINATES_WITHIN, "eval hangs");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    for f in ["table.md", "results.json", "table.csv"] {
+        assert!(out.join(f).is_file(), "{f} was not written");
+    }
+}
+
+/// Every part of the checkpoint in `dir` but the config copy.
+fn parts(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let b = Bundle::read(&dir.join("checkpoint.bin")).unwrap();
+    let mut names: Vec<String> = b.names().into_iter().map(String::from).filter(|n| n != "train.config").collect();
+    names.sort();
+    names.into_iter().map(|n| (n.clone(), b.get(&n).unwrap().to_vec())).collect()
+}
+
+/// Regression: SIGINT ended `train` at once, without a message or a checkpoint of the steps
+/// since the last one. Now it finishes the step, writes a checkpoint, says how to resume and
+/// exits 130; the resumed run ends with the same weights as a run never interrupted.
+#[cfg(unix)]
+#[test]
+fn ctrl_c_checkpoints_says_how_to_resume_and_the_resume_is_exact() {
+    let dir = tempfile::tempdir().unwrap();
+    let body = small_experiment(&["train.max_steps = 4000", "train.checkpoint_interval = 100000"]);
+    let cfg = experiment(dir.path(), &body);
+    let straight = dir.path().join("straight");
+    common::succeeds(&["train", "--config", cfg.to_str().unwrap(), "--out", straight.to_str().unwrap(), "--quiet"]);
+    // The same run set to last far longer, so the signal surely finds it in the loop.
+    let long = common::write(dir.path(), "long.toml", &body.replace("max_steps = 4000", "max_steps = 10000000"));
+    let out = dir.path().join("stopped");
+    let child = Command::new(env!("CARGO_BIN_EXE_prm-ddpg"))
+        .args(["train", "--config", &long, "--out", out.to_str().unwrap(), "--quiet"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Its config is written just before the loop starts.
+    let t = Instant::now();
+    while !out.join("config.toml").exists() {
+        assert!(t.elapsed() < common::TERMINATES_WITHIN, "train did not start");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    let killed = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(killed.success());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(err.contains("interrupted at step") && err.contains("--resume"), "{err}");
+    // Interrupted before the end (no checkpoint interval was due): the checkpoint is the
+    // interrupt's own.
+    let stopped_at = Bundle::read(&out.join("checkpoint.bin")).unwrap();
+    let state: serde_json::Value = serde_json::from_slice(stopped_at.get("train.state").unwrap()).unwrap();
+    let steps = state["steps"].as_u64().unwrap();
+    assert!(steps > 0 && steps < 4000, "stopped at {steps}: too late to compare with the 4,000-step run");
+    common::succeeds(&["train", "--config", cfg.to_str().unwrap(), "--resume", out.to_str().unwrap(), "--quiet"]);
+    assert!(parts(&straight) == parts(&out), "the resumed run differs from the straight one");
+}
