@@ -148,3 +148,30 @@ fn ctrl_c_checkpoints_says_how_to_resume_and_the_resume_is_exact() {
     common::succeeds(&["train", "--config", cfg.to_str().unwrap(), "--resume", out.to_str().unwrap(), "--quiet"]);
     assert!(parts(&straight) == parts(&out), "the resumed run differs from the straight one");
 }
+
+/// Regression: a run's own config.toml could not resume it (relative map paths were stored
+/// unresolved), and `--resume R` without `--config` compared against configs/ddpg.toml.
+#[test]
+fn a_run_directory_resumes_by_itself_from_anywhere() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = experiment(dir.path(), &small_experiment(&["train.max_steps = 400"]));
+    let out = dir.path().join("run");
+    common::succeeds(&["train", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
+    let stored = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    let map = dir.path().join("open.toml");
+    assert!(stored.contains(&std::path::absolute(&map).unwrap().to_string_lossy().into_owned()), "{stored}");
+    // From another working directory, with only the run directory named.
+    let elsewhere = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_prm-ddpg"))
+        .current_dir(elsewhere.path())
+        .args(["train", "--resume", out.to_str().unwrap(), "--quiet"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(text.contains("after 400 steps"), "{text}");
+    // Its own config, passed explicitly, resumes it too (with a longer run).
+    let longer = common::write(dir.path(), "longer.toml", &stored.replace("max_steps = 400", "max_steps = 800"));
+    let text = common::succeeds(&["train", "--config", &longer, "--resume", out.to_str().unwrap(), "--quiet"]);
+    assert!(text.contains("after 800 steps"), "{text}");
+}

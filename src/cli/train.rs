@@ -13,9 +13,10 @@ use crate::train::{RunOptions, StopReason, train};
 /// Arguments of `train`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// Experiment file (TOML).
-    #[arg(long, default_value = "configs/ddpg.toml")]
-    pub config: PathBuf,
+    /// Experiment file (TOML). Default: the run's own `config.toml` with --resume, else
+    /// configs/ddpg.toml.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
     /// Run directory (default: runs/NAME-seedSEED, NAME the config file name without extension).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -82,9 +83,18 @@ impl StopSignals {
     }
 }
 
+/// The experiment file of a fresh run when `--config` is not given.
+const DEFAULT_CONFIG: &str = "configs/ddpg.toml";
+
 /// Runs `train`.
 pub fn run(args: TrainArgs) -> Result<()> {
-    let mut cfg = super::load_config(&args.config)?;
+    // A run directory holds everything a resume needs: its own config is the default.
+    let config_path = match (&args.config, &args.resume) {
+        (Some(path), _) => path.clone(),
+        (None, Some(dir)) => dir.join(CONFIG_FILE),
+        (None, None) => PathBuf::from(DEFAULT_CONFIG),
+    };
+    let mut cfg = super::load_config(&config_path)?;
     if let Some(seed) = args.seed {
         cfg.seed = seed;
     }
@@ -103,7 +113,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         (None, Some(dir)) => (dir.clone(), false),
         (None, None) => {
             let stem =
-                args.config.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
+                config_path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
             (PathBuf::from("runs").join(format!("{stem}-seed{}", cfg.seed)), false)
         }
     };
@@ -112,12 +122,12 @@ pub fn run(args: TrainArgs) -> Result<()> {
             "{} {} (config {})",
             if resume { "resuming" } else { "training into" },
             out.display(),
-            args.config.display()
+            config_path.display()
         )?;
     }
     let signals = StopSignals::install()?;
     let opts = RunOptions { out: out.clone(), resume, quiet: args.quiet, stop: Some(signals.stop.clone()) };
-    let s = train(cfg, &args.config, &opts)?;
+    let s = train(cfg, &config_path, &opts)?;
     if s.reason == StopReason::Interrupted {
         return Err(Error::Interrupted {
             exit_code: signals.exit_code(),

@@ -169,6 +169,22 @@ impl ExperimentConfig {
         Ok((cfg, warnings))
     }
 
+    /// The train maps as absolute paths (built-in names unchanged), resolved relative to the
+    /// config file `path`, for a run directory whose config must work from anywhere.
+    pub fn resolved_train_maps(&self, path: &Path) -> Result<Vec<String>> {
+        self.train_map_paths(path)
+            .into_iter()
+            .map(|p| {
+                if crate::sim::maps::builtin_map(&p.to_string_lossy()).is_some() {
+                    return Ok(p.to_string_lossy().into_owned());
+                }
+                std::path::absolute(&p)
+                    .map(|a| a.to_string_lossy().into_owned())
+                    .map_err(|e| Error::io(&p, "cannot resolve the map path", e))
+            })
+            .collect()
+    }
+
     /// The train map paths, resolved relative to the config file `path`.
     pub fn train_map_paths(&self, path: &Path) -> Vec<PathBuf> {
         self.map.train.iter().map(|m| resolve_relative(path, m)).collect()

@@ -98,8 +98,11 @@ pub struct RunOptions {
 }
 
 /// Trains as configured, writing into `opts.out`; see the module docs.
-pub fn train(cfg: ExperimentConfig, config_path: &Path, opts: &RunOptions) -> Result<TrainSummary> {
+pub fn train(mut cfg: ExperimentConfig, config_path: &Path, opts: &RunOptions) -> Result<TrainSummary> {
     cfg.validate().map_err(|e| e.in_file(config_path))?;
+    // The run directory's config.toml must resume the run from anywhere: it names the maps as
+    // they resolve now (absolute paths), and the checkpoint keeps their fingerprints.
+    cfg.map.train = cfg.resolved_train_maps(config_path)?;
     let worlds = load_train_worlds(&cfg, config_path)?;
     let mut trainer =
         if opts.resume { Trainer::resume(cfg, worlds, &opts.out)? } else { Trainer::fresh(cfg, worlds, &opts.out)? };

@@ -57,10 +57,11 @@ pub(super) struct TrainState {
 }
 
 /// The first key whose value differs between two configs (dotted), ignoring the keys a
-/// resume may change: the stopping criteria.
+/// resume may change: the stopping criteria, and the map paths (a run directory moved with its
+/// maps resolves them elsewhere; the maps' fingerprints check that they are the same maps).
 fn first_difference(a: &toml::Value, b: &toml::Value, prefix: &str) -> Option<String> {
-    const RESUMABLE: [&str; 4] =
-        ["train.max_steps", "train.max_episodes", "train.stop_mean_reward", "train.stop_success_rate"];
+    const RESUMABLE: [&str; 5] =
+        ["train.max_steps", "train.max_episodes", "train.stop_mean_reward", "train.stop_success_rate", "map.train"];
     if RESUMABLE.contains(&prefix) {
         return None;
     }
