@@ -123,7 +123,12 @@ fn info(map_arg: &str, radius: f64) -> Result<()> {
     let (area, cell) = w.free_area();
     super::say!("map {} ({})", w.name(), map.source.display())?;
     super::say!("size {} m x {} m, {} obstacles", w.width(), w.height(), w.obstacles().len())?;
-    super::say!("free area {:.2} m^2 of {:.2} m^2 (grid {:.3} m)", area, w.width() * w.height(), cell)?;
+    super::say!(
+        "free area {:.2} m^2 of {:.2} m^2 (stratified sample, one point per {:.3} m cell)",
+        area,
+        w.width() * w.height(),
+        cell
+    )?;
     let mut problems = Vec::new();
     for (name, p) in [("start", map.start), ("goal", map.goal)] {
         match p {

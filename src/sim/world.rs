@@ -443,8 +443,12 @@ impl World {
         t.is_finite().then_some(t)
     }
 
-    /// Free area for a point robot, m^2, estimated on a grid of at most about a million cells
-    /// (cell centres tested against the obstacles). Returns the area and the cell size used.
+    /// Free area for a point robot, m^2, estimated by stratified sampling on a grid of at most
+    /// about a million cells: one point per cell at a seeded random place inside it. Testing
+    /// cell centres instead aliased with obstacles laid out on the grid's period (a striped
+    /// map of 40% obstacles came out 100% free); a jittered point per cell is unbiased whatever
+    /// the layout, with an error of about one cell's area per cell an obstacle edge crosses.
+    /// Deterministic: the same world gives the same figure. Returns the area and the cell size.
     pub fn free_area(&self) -> (Real, Real) {
         let cell = ((self.width * self.height) / 1.0e6).sqrt().max(0.01);
         let nx = (self.width / cell).ceil().max(1.0) as usize;
@@ -453,7 +457,8 @@ impl World {
         let mut free = 0usize;
         for j in 0..ny {
             for i in 0..nx {
-                let p = Point::new((i as Real + 0.5) * cx, (j as Real + 0.5) * cy);
+                let (u, v) = jitter((j * nx + i) as u64);
+                let p = Point::new((i as Real + u) * cx, (j as Real + v) * cy);
                 // Containment, not `obstacle_distance > 0`: parry's projection of a point inside
                 // a rectangle can come out a rounding error (1e-16 m) away from it.
                 if self.obstacle_at(&p).is_none() {
@@ -465,9 +470,46 @@ impl World {
     }
 }
 
+/// Two numbers in [0, 1) from a cell index (SplitMix64), the sample's place inside its cell.
+fn jitter(index: u64) -> (Real, Real) {
+    let mix = |mut z: u64| {
+        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    };
+    let a = mix(index);
+    let b = mix(a);
+    let unit = |z: u64| (z >> 11) as Real / (1u64 << 53) as Real;
+    (unit(a), unit(b))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Regression: stripes on the sampling grid's period were counted all free or all taken.
+    #[test]
+    fn free_area_does_not_alias_with_stripes_on_the_grid() {
+        // 10 m x 10 m: the grid's cells are 1 cm. 999 stripes 6 mm wide, one per cell column,
+        // first over the cell centres (cell-centre sampling said 0% free), then between them
+        // (it said 100% free): 40.06% free either way.
+        for offset in [0.005, 0.0095] {
+            let stripes = (0..999)
+                .map(|i| {
+                    let x = 0.01 * i as Real + offset;
+                    Obstacle::Rect { min: [x - 0.003, 0.0], max: [x + 0.003, 10.0] }
+                })
+                .collect();
+            let w = World::new("stripes", 10.0, 10.0, stripes).unwrap();
+            let (free, _) = w.free_area();
+            assert!((free - 40.06).abs() < 0.5, "offset {offset}: {free} m^2 free, 40.06 expected");
+        }
+        // A circle: pi r^2 taken.
+        let w = World::new("disc", 10.0, 10.0, vec![Obstacle::Circle { center: [5.0, 5.0], radius: 2.0 }]).unwrap();
+        let expected = 100.0 - std::f64::consts::PI * 4.0;
+        assert!((w.free_area().0 - expected).abs() < 0.05, "{} vs {expected}", w.free_area().0);
+    }
 
     #[test]
     fn segment_clearance_matches_hand_values() {
