@@ -128,6 +128,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
     let signals = StopSignals::install()?;
     let opts = RunOptions { out: out.clone(), resume, quiet: args.quiet, stop: Some(signals.stop.clone()) };
     let s = train(cfg, &config_path, &opts)?;
+    for r in &s.repairs {
+        eprintln!("note: {r}");
+    }
     if s.reason == StopReason::Interrupted {
         return Err(Error::Interrupted {
             exit_code: signals.exit_code(),

@@ -75,6 +75,17 @@ pub fn json_u64(bytes: &[u8], field: &str) -> Option<u64> {
     value.get(field)?.as_u64()
 }
 
+/// Most characters of a user's text quoted in a message: a 500 KB line is cut, not printed.
+pub const MAX_QUOTED_CHARS: usize = 120;
+
+/// `text` cut to [`MAX_QUOTED_CHARS`] characters, with how much was left out.
+pub fn shorten(text: &str) -> String {
+    match text.char_indices().nth(MAX_QUOTED_CHARS) {
+        None => text.to_string(),
+        Some((end, _)) => format!("{}... ({} more characters)", &text[..end], text[end..].chars().count()),
+    }
+}
+
 /// Parses a TOML file into `T`, naming the file (and the line, from the TOML parser) on error.
 pub fn parse_toml_file<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
     let text = read_text_limited(path, MAX_CONFIG_FILE_BYTES, "settings file")?;

@@ -112,24 +112,65 @@ impl Logs {
 
 /// Drops log rows written after the checkpoint a resume starts from, so the logs read as if
 /// the run had never stopped.
-pub(super) fn truncate_logs(dir: &Path, steps: u64) -> Result<()> {
-    for LogFile { name, step_column, .. } in LOGS {
-        let path = dir.join(name);
-        let Ok(text) = std::fs::read_to_string(&path) else { continue };
-        let mut kept = String::with_capacity(text.len());
-        // Only complete lines: a process killed while appending can leave a partial last row
-        // whose cut-off step number would otherwise pass for an early one.
-        for (i, line) in text.split_inclusive('\n').filter(|l| l.ends_with('\n')).enumerate() {
-            let line = line.trim_end_matches(['\n', '\r']);
-            let step = line.split(',').nth(step_column).and_then(|s| s.parse::<u64>().ok());
-            if i == 0 || step.is_some_and(|s| s <= steps) {
-                kept.push_str(line);
-                kept.push('\n');
+pub(super) fn truncate_logs(dir: &Path, steps: u64) -> Result<Vec<String>> {
+    let mut repairs = Vec::new();
+    for log in LOGS {
+        let path = dir.join(log.name);
+        let text = match std::fs::read_to_string(&path) {
+            Ok(text) => text,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                // Started again with its header, so `plot` can read it; the earlier rows are gone.
+                write_atomic(&path, format!("{}\n", log.header()).as_bytes())?;
+                repairs.push(format!(
+                    "{} was missing: started again with its header (its rows up to step {steps} are lost)",
+                    path.display()
+                ));
+                continue;
             }
+            Err(e) => return Err(Error::io(&path, "cannot read log", e)),
+        };
+        let (kept, damaged) = rows_up_to(&text, &log, steps).map_err(|problem| {
+            Error::parse(
+                &path,
+                format!("{problem}: this is not the {} log of a run; move it away to start it again", log.name),
+            )
+        })?;
+        if damaged > 0 {
+            repairs.push(format!("{}: dropped {damaged} damaged row(s)", path.display()));
         }
         write_atomic(&path, kept.as_bytes())?;
     }
-    Ok(())
+    Ok(repairs)
+}
+
+/// The header and the complete, well-formed rows of a log up to `steps`, and how many rows were
+/// damaged (wrong column count or an unreadable step); `Err` when the header is not the log's.
+///
+/// Only complete lines count: a process killed while appending can leave a partial last row
+/// whose cut-off step number would otherwise pass for an early one.
+fn rows_up_to(text: &str, log: &LogFile, steps: u64) -> std::result::Result<(String, usize), String> {
+    let header = log.header();
+    let mut lines = text.split_inclusive('\n').filter(|l| l.ends_with('\n')).map(|l| l.trim_end_matches(['\n', '\r']));
+    match lines.next() {
+        Some(h) if h == header => {}
+        Some(h) => return Err(format!("its header is {:?}, not {header:?}", crate::io::shorten(h))),
+        None => return Err("it has no header line".to_string()),
+    }
+    let mut kept = format!("{header}\n");
+    let mut damaged = 0;
+    for line in lines {
+        let cells: Vec<&str> = line.split(',').collect();
+        match cells.get(log.step_column).and_then(|s| s.parse::<u64>().ok()) {
+            Some(step) if cells.len() == log.columns.len() => {
+                if step <= steps {
+                    kept.push_str(line);
+                    kept.push('\n');
+                }
+            }
+            _ => damaged += 1,
+        }
+    }
+    Ok((kept, damaged))
 }
 
 #[cfg(test)]
@@ -142,11 +183,39 @@ mod tests {
     fn truncate_logs_drops_later_rows_and_a_partial_last_row() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("train.csv");
-        std::fs::write(&p, "step,updates\n400,10\n800,20\n1200,30\n1").unwrap();
+        let h = TRAIN_LOG.header();
+        std::fs::write(&p, format!("{h}\n400,10,1,1,1,1,1\n800,20,1,1,1,1,1\n1200,30,1,1,1,1,1\n1")).unwrap();
         truncate_logs(dir.path(), 800).unwrap();
-        assert_eq!(std::fs::read_to_string(&p).unwrap(), "step,updates\n400,10\n800,20\n");
-        std::fs::write(dir.path().join("episodes.csv"), "episode,step\n1,100\n2,900\n3,9").unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), format!("{h}\n400,10,1,1,1,1,1\n800,20,1,1,1,1,1\n"));
+        let e = EPISODES_LOG.header();
+        std::fs::write(dir.path().join("episodes.csv"), format!("{e}\n1,100,0,0,1,goal,0\n2,900,0,0,1,goal,0\n3,9"))
+            .unwrap();
         truncate_logs(dir.path(), 800).unwrap();
-        assert_eq!(std::fs::read_to_string(dir.path().join("episodes.csv")).unwrap(), "episode,step\n1,100\n");
+        assert_eq!(
+            std::fs::read_to_string(dir.path().join("episodes.csv")).unwrap(),
+            format!("{e}\n1,100,0,0,1,goal,0\n")
+        );
+    }
+
+    /// Regression: a deleted log was recreated without its header (`plot` then failed), and
+    /// garbage rows in the middle were kept.
+    #[test]
+    fn resume_restores_a_missing_header_drops_garbage_and_refuses_a_foreign_log() {
+        let dir = tempfile::tempdir().unwrap();
+        let h = TRAIN_LOG.header();
+        std::fs::write(dir.path().join("train.csv"), format!("{h}\n400,10,1,1,1,1,1\ngarbage\n800,20,1\n")).unwrap();
+        std::fs::write(dir.path().join("eval.csv"), format!("{}\n", EVAL_LOG.header())).unwrap();
+        let repairs = truncate_logs(dir.path(), 800).unwrap();
+        // episodes.csv was missing: back with its header.
+        assert_eq!(
+            std::fs::read_to_string(dir.path().join("episodes.csv")).unwrap(),
+            format!("{}\n", EPISODES_LOG.header())
+        );
+        assert_eq!(std::fs::read_to_string(dir.path().join("train.csv")).unwrap(), format!("{h}\n400,10,1,1,1,1,1\n"));
+        assert!(repairs.iter().any(|r| r.contains("episodes.csv was missing")), "{repairs:?}");
+        assert!(repairs.iter().any(|r| r.contains("dropped 2 damaged row(s)")), "{repairs:?}");
+        std::fs::write(dir.path().join("eval.csv"), "name,value\n1,2\n").unwrap();
+        let e = truncate_logs(dir.path(), 800).unwrap_err().to_string();
+        assert!(e.contains("eval.csv") && e.contains("not the eval.csv log"), "{e}");
     }
 }

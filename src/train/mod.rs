@@ -81,6 +81,10 @@ pub struct TrainSummary {
     pub last_eval: Option<EvalPoint>,
     /// Wall-clock seconds of this invocation.
     pub seconds: f64,
+    /// What a resume repaired in the run's logs (a missing log started again, damaged rows
+    /// dropped), for the user to read.
+    #[serde(default)]
+    pub repairs: Vec<String>,
 }
 
 /// Options of one invocation that are not part of the experiment.
@@ -251,6 +255,7 @@ impl Trainer {
                 reason,
                 last_eval: self.state.last_eval,
                 seconds: started.elapsed().as_secs_f64(),
+                repairs: std::mem::take(&mut self.repairs),
             });
         }
         // The final evaluation, where the loop did not just run one, stays out of the
@@ -281,6 +286,7 @@ impl Trainer {
             reason,
             last_eval: Some(final_eval),
             seconds: started.elapsed().as_secs_f64(),
+            repairs: std::mem::take(&mut self.repairs),
         })
     }
 }

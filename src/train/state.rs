@@ -94,6 +94,8 @@ pub(super) struct Trainer {
     pub(super) state: TrainState,
     pub(super) eval_set: Vec<(usize, Scenario)>,
     pub(super) out: PathBuf,
+    /// What a resume repaired in the logs, for the summary.
+    pub(super) repairs: Vec<String>,
     /// The exclusive lock on `out`, held for the trainer's lifetime.
     pub(super) _lock: DirLock,
     /// Test builds only: a fault to inject and the step from which it is due.
@@ -158,6 +160,7 @@ impl Trainer {
             state,
             eval_set,
             out: out.to_path_buf(),
+            repairs: Vec::new(),
             _lock: lock,
             #[cfg(test)]
             fault: None,
@@ -251,7 +254,7 @@ impl Trainer {
             })?
         };
         let eval_set = eval_scenarios(&cfg, &worlds)?;
-        truncate_logs(out, state.steps)?;
+        let repairs = truncate_logs(out, state.steps)?;
         Ok(Self {
             cfg,
             worlds,
@@ -263,6 +266,7 @@ impl Trainer {
             state,
             eval_set,
             out: out.to_path_buf(),
+            repairs,
             _lock: lock,
             #[cfg(test)]
             fault: None,
