@@ -55,13 +55,14 @@ fn train_refuses_maps_where_no_scenario_fits() {
     write(d, "full.toml", FULL);
     write(d, "tiny.toml", "width = 1.2\nheight = 1.2\n");
     for (map, needles) in [
-        ("full.toml", ["map full", "found no start with clearance 0.5 m"]),
-        ("tiny.toml", ["map tiny", "1-8 m away in 100000 tries"]),
+        // Refused by the supply check before training starts (it once stopped mid-run).
+        ("full.toml", ["map full", "only 0 of", "scenario.start_clearance = 0.5 m"]),
+        ("tiny.toml", ["map tiny", "1-8 m apart", "fewer than 1 in 1000"]),
     ] {
         let cfg = write(d, "exp.toml", &format!("[map]\ntrain = [\"{map}\"]\n"));
         let out = d.join(format!("run-{map}"));
         let t = Instant::now();
-        fails_with(&["train", "--config", &cfg, "--out", out.to_str().unwrap(), "--quiet"], &needles);
+        fails_with(&["train", "--config", &cfg, "--out", out.to_str().unwrap(), "--quiet"], &needles[..]);
         assert!(t.elapsed() < PROMPT, "{map} took {:?}", t.elapsed());
         assert!(!out.exists(), "a refused run left {} behind", out.display());
     }

@@ -175,3 +175,39 @@ fn a_run_directory_resumes_by_itself_from_anywhere() {
     let text = common::succeeds(&["train", "--config", &longer, "--resume", out.to_str().unwrap(), "--quiet"]);
     assert!(text.contains("after 800 steps"), "{text}");
 }
+
+/// Regression: on a map with little free space training stopped after seconds ("found no
+/// start ... in 100000 tries"), and the suggested fix was refused by `--resume`.
+#[test]
+fn a_map_that_cannot_supply_scenarios_is_refused_up_front_and_resume_takes_easier_ones() {
+    let dir = tempfile::tempdir().unwrap();
+    // A 10 m x 10 m map with one free strip 0.5 m high along its top.
+    common::write(
+        dir.path(),
+        "strip.toml",
+        "name = \"strip\"\nwidth = 10.0\nheight = 10.0\n[[obstacles]]\nrect = { min = [0.0, 0.0], max = [10.0, 9.5] }\n",
+    );
+    let body = small_experiment(&["train.max_steps = 400"]).replace("\"open.toml\"", "\"strip.toml\"");
+    let cfg = common::write(dir.path(), "strip-exp.toml", &body);
+    let out = dir.path().join("run");
+    let t = Instant::now();
+    common::fails_with(
+        &["train", "--config", &cfg, "--out", out.to_str().unwrap(), "--quiet"],
+        &["strip-exp.toml", "map strip", "scenario.start_clearance", "fewer than 1 in 1000"],
+    );
+    assert!(t.elapsed() < Duration::from_secs(20), "the check took {:?}", t.elapsed());
+    assert!(!out.join("checkpoint.bin").exists());
+    // A resume may change how scenarios are drawn, with a note.
+    let open = experiment(dir.path(), &small_experiment(&["train.max_steps = 400"]));
+    let run_dir = dir.path().join("open-run");
+    common::succeeds(&["train", "--config", open.to_str().unwrap(), "--out", run_dir.to_str().unwrap(), "--quiet"]);
+    let easier = common::write(
+        dir.path(),
+        "easier.toml",
+        &small_experiment(&["train.max_steps = 800", "scenario.min_distance = 0.5"]),
+    );
+    let o = common::run(&["train", "--config", &easier, "--resume", run_dir.to_str().unwrap(), "--quiet"]);
+    let err = common::stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("scenario.min_distance changed from 1.0 to 0.5"), "{err}");
+}

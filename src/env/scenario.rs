@@ -21,6 +21,14 @@ use crate::validate::{self, Validate};
 /// Samples tried for one scenario before the map is declared unsuitable.
 pub const MAX_SCENARIO_TRIES: usize = 100_000;
 
+/// Candidates [`ScenarioConfig::check_supply`] draws at most.
+pub const SUPPLY_CHECK_TRIES: usize = 200_000;
+/// Accepted candidates after which the supply check stops early (the rate is then known well).
+const SUPPLY_CHECK_ENOUGH: usize = 500;
+/// The supply check fails when fewer than one candidate in this many is accepted: the chance
+/// that one scenario then needs all [`MAX_SCENARIO_TRIES`] is below e^-100.
+pub const MIN_SUPPLY_TRIES: usize = 1_000;
+
 /// `[scenario]`: how random start/goal pairs are drawn.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -124,6 +132,43 @@ impl ScenarioConfig {
             self.max_distance,
             if hidden { " and out of sight" } else { "" },
             if hidden { ", set scenario.out_of_sight = 0" } else { "" }
+        )))
+    }
+
+    /// Checks that `world` supplies scenarios at a useful rate before a run counts on it: draws
+    /// up to [`SUPPLY_CHECK_TRIES`] candidates (as [`Self::sample`] does, from `rng`, a stream of
+    /// its own) and fails, naming the keys to change, when fewer than one in
+    /// [`MIN_SUPPLY_TRIES`] is accepted. Training draws a scenario per episode, and one that
+    /// needs more than [`MAX_SCENARIO_TRIES`] tries stops the run; at that rate even thousands
+    /// of episodes are very unlikely to meet one.
+    pub fn check_supply<R: Rng + ?Sized>(&self, world: &World, radius: Real, rng: &mut R) -> Result<()> {
+        let start_clear = self.start_clearance.max(radius);
+        let goal_clear = self.goal_clearance.max(radius);
+        let mut accepted = 0usize;
+        let mut tries = 0usize;
+        while tries < SUPPLY_CHECK_TRIES && accepted < SUPPLY_CHECK_ENOUGH {
+            tries += 1;
+            let s = Point::new(rng.random::<Real>() * world.width(), rng.random::<Real>() * world.height());
+            if world.clearance(&s) < start_clear {
+                continue;
+            }
+            let d = self.min_distance + rng.random::<Real>() * (self.max_distance - self.min_distance);
+            let a = rng.random::<Real>() * std::f64::consts::TAU;
+            let g = s + Vector::new(a.cos(), a.sin()) * d;
+            if world.contains(&g) && world.clearance(&g) >= goal_clear {
+                accepted += 1;
+            }
+        }
+        if accepted * MIN_SUPPLY_TRIES >= tries {
+            return Ok(());
+        }
+        Err(Error::Usage(format!(
+            "map {}: only {accepted} of {tries} random start-goal draws fit scenario.start_clearance = {} m,              scenario.goal_clearance = {} m and {}-{} m apart (fewer than 1 in {MIN_SUPPLY_TRIES}), so training would              soon stop on a scenario it cannot draw: lower scenario.start_clearance, scenario.goal_clearance or              scenario.min_distance, or train on a map with more free space",
+            world.name(),
+            start_clear,
+            goal_clear,
+            self.min_distance,
+            self.max_distance
         )))
     }
 

@@ -108,6 +108,14 @@ pub fn train(mut cfg: ExperimentConfig, config_path: &Path, opts: &RunOptions) -
     // they resolve now (absolute paths), and the checkpoint keeps their fingerprints.
     cfg.map.train = cfg.resolved_train_maps(config_path)?;
     let worlds = load_train_worlds(&cfg, config_path)?;
+    // Refuse at once a map that cannot supply scenarios, instead of stopping mid-run.
+    for (m, world) in worlds.iter().enumerate() {
+        let mut rng = crate::rng::stream(cfg.seed, "scenario-supply-check", m as u64);
+        cfg.scenario.check_supply(world, cfg.robot.radius, &mut rng).map_err(|e| match e {
+            Error::Usage(message) => Error::Usage(format!("{}: {message}", config_path.display())),
+            other => other,
+        })?;
+    }
     let mut trainer =
         if opts.resume { Trainer::resume(cfg, worlds, &opts.out)? } else { Trainer::fresh(cfg, worlds, &opts.out)? };
     trainer.run(opts.quiet, opts.stop.as_deref())

@@ -56,13 +56,35 @@ pub(super) struct TrainState {
     pub(super) maps: Vec<u32>,
 }
 
+/// Keys a resume may change although they change later episodes: how scenarios are drawn. What
+/// was already trained stays as it was; a map that turns out to supply scenarios too rarely can
+/// be given easier ones and the run continued (no longer the exact continuation of its first
+/// config, which the resume says).
+const ADJUSTABLE_ON_RESUME: [&str; 4] =
+    ["scenario.start_clearance", "scenario.goal_clearance", "scenario.min_distance", "scenario.max_distance"];
+
+/// A note for each [`ADJUSTABLE_ON_RESUME`] key whose value differs between `saved` and `now`.
+fn adjusted_keys(saved: &toml::Value, now: &toml::Value) -> Vec<String> {
+    let at = |v: &toml::Value, key: &str| key.split('.').try_fold(v.clone(), |v, k| v.get(k).cloned());
+    ADJUSTABLE_ON_RESUME
+        .iter()
+        .filter_map(|key| match (at(saved, key), at(now, key)) {
+            (Some(a), Some(b)) if a != b => Some(format!(
+                "{key} changed from {a} to {b}: later episodes are drawn with the new value, so the run is no \
+                 longer the exact continuation of its first config"
+            )),
+            _ => None,
+        })
+        .collect()
+}
+
 /// The first key whose value differs between two configs (dotted), ignoring the keys a
 /// resume may change: the stopping criteria, and the map paths (a run directory moved with its
 /// maps resolves them elsewhere; the maps' fingerprints check that they are the same maps).
 fn first_difference(a: &toml::Value, b: &toml::Value, prefix: &str) -> Option<String> {
     const RESUMABLE: [&str; 5] =
         ["train.max_steps", "train.max_episodes", "train.stop_mean_reward", "train.stop_success_rate", "map.train"];
-    if RESUMABLE.contains(&prefix) {
+    if RESUMABLE.contains(&prefix) || ADJUSTABLE_ON_RESUME.contains(&prefix) {
         return None;
     }
     match (a, b) {
@@ -192,11 +214,13 @@ impl Trainer {
         let as_value = |c: &ExperimentConfig| {
             toml::Value::try_from(c).map_err(|e| Error::internal(format!("cannot compare configs for resume: {e}")))
         };
-        if let Some(key) = first_difference(&as_value(&saved)?, &as_value(&cfg)?, "") {
+        let (saved_value, now_value) = (as_value(&saved)?, as_value(&cfg)?);
+        let adjusted = adjusted_keys(&saved_value, &now_value);
+        if let Some(key) = first_difference(&saved_value, &now_value, "") {
             return Err(Error::checkpoint(
                 &path,
                 format!(
-                    "was trained with a different `{key}` than the config given now; an exact resume needs the same config (only train.max_steps, train.max_episodes and the stop thresholds may change)"
+                    "was trained with a different `{key}` than the config given now; an exact resume needs the same config (only train.max_steps, train.max_episodes, the stop thresholds and, with a note, the scenario clearances and distances may change)"
                 ),
             ));
         }
@@ -254,7 +278,8 @@ impl Trainer {
             })?
         };
         let eval_set = eval_scenarios(&cfg, &worlds)?;
-        let repairs = truncate_logs(out, state.steps)?;
+        let mut repairs = adjusted;
+        repairs.extend(truncate_logs(out, state.steps)?);
         Ok(Self {
             cfg,
             worlds,
