@@ -159,6 +159,14 @@ pub fn resolve_policy(path: &Path) -> Result<PathBuf> {
     if path.is_file() {
         return Ok(path.to_path_buf());
     }
+    if path.exists() && !path.is_dir() {
+        return Err(Error::Checkpoint {
+            path: path.to_path_buf(),
+            message: "is not a regular file or a directory (a device, a pipe?): pass a run directory of `train`, \
+                      a checkpoint directory such as checkpoints/ddpg-fe, or a policy file"
+                .into(),
+        });
+    }
     if !path.is_dir() {
         return Err(Error::Checkpoint {
             path: path.to_path_buf(),

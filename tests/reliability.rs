@@ -211,3 +211,10 @@ fn a_map_that_cannot_supply_scenarios_is_refused_up_front_and_resume_takes_easie
     assert!(o.status.success(), "{err}");
     assert!(err.contains("scenario.min_distance changed from 1.0 to 0.5"), "{err}");
 }
+
+/// Regression: `--checkpoint /dev/null` said "no such file".
+#[cfg(unix)]
+#[test]
+fn a_device_as_checkpoint_is_named_for_what_it_is() {
+    common::fails_with(&["eval", "--checkpoint", "/dev/null", "--map", "fe"], &["/dev/null", "not a regular file"]);
+}
