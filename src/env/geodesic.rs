@@ -31,11 +31,29 @@ pub struct CostGrid {
     near_weight: f32,
 }
 
+/// Most cells of a geodesic progress grid. Dijkstra runs over the whole grid at every episode
+/// reset, so its cost grows with the cells: a 15.6-million-cell map trained at 238 steps/s and
+/// then seemed to hang. FE at the default 0.1 m has 30,000 cells.
+pub const MAX_GEODESIC_CELLS: usize = 1_000_000;
+
 impl CostGrid {
     /// Rasterises `world` at `resolution` for a robot of `radius`; cells whose clearance is
     /// below `radius + margin` cost `near_weight` times their length (`margin = 0`: none do).
     /// Fails when the grid would exceed the planner's cell limit.
     pub fn new(world: &World, radius: Real, margin: Real, near_weight: Real, resolution: Real) -> Result<Self> {
+        // Every episode reset runs Dijkstra over the whole grid: bounded so that a huge map
+        // asks for a coarser grid at once instead of training at a crawl.
+        let cells = (world.width() / resolution).ceil() * (world.height() / resolution).ceil();
+        if cells > MAX_GEODESIC_CELLS as Real {
+            let coarse = ((world.width() * world.height()) / MAX_GEODESIC_CELLS as Real).sqrt();
+            return Err(crate::error::Error::Usage(format!(
+                "map {}: geodesic progress at reward.geodesic_resolution = {resolution} m needs {cells:.0} grid cells, \
+                 more than the {MAX_GEODESIC_CELLS} allowed (each episode reset searches the whole grid): set \
+                 reward.geodesic_resolution to at least {:.3} m, or reward.progress_metric = \"euclidean\"",
+                world.name(),
+                (coarse * 1000.0).ceil() / 1000.0
+            )));
+        }
         let free = OccupancyGrid::new(world, radius, resolution)?;
         let near = if margin > 0.0 { Some(OccupancyGrid::new(world, radius + margin, resolution)?) } else { None };
         Ok(Self { free, near, near_weight: near_weight as f32 })
@@ -166,6 +184,16 @@ impl DistanceField {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Regression: a huge map at the default resolution built a 15.6-million-cell grid and
+    /// trained at a crawl; now it is refused with the resolution that fits.
+    #[test]
+    fn a_grid_beyond_the_cell_limit_is_refused_with_a_resolution_that_fits() {
+        let world = World::new("huge", 1000.0, 1000.0, vec![]).unwrap();
+        let e = CostGrid::new(&world, 0.2, 0.0, 3.0, 0.1).err().expect("refused").to_string();
+        assert!(e.contains("map huge") && e.contains("reward.geodesic_resolution to at least 1.000 m"), "{e}");
+        assert!(CostGrid::new(&world, 0.2, 0.0, 3.0, 1.0).is_ok());
+    }
     use crate::sim::world::{Obstacle, World};
 
     #[test]
