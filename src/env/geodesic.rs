@@ -190,7 +190,8 @@ mod tests {
     #[test]
     fn a_grid_beyond_the_cell_limit_is_refused_with_a_resolution_that_fits() {
         let world = World::new("huge", 1000.0, 1000.0, vec![]).unwrap();
-        let e = CostGrid::new(&world, 0.2, 0.0, 3.0, 0.1).err().expect("refused").to_string();
+        let Err(e) = CostGrid::new(&world, 0.2, 0.0, 3.0, 0.1) else { panic!("a 100-million-cell grid was built") };
+        let e = e.to_string();
         assert!(e.contains("map huge") && e.contains("reward.geodesic_resolution to at least 1.000 m"), "{e}");
         assert!(CostGrid::new(&world, 0.2, 0.0, 3.0, 1.0).is_ok());
     }
