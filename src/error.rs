@@ -25,7 +25,8 @@ pub struct FieldError {
 impl FieldError {
     /// Builds a field error from anything printable.
     pub fn new(key: impl Into<String>, value: impl std::fmt::Display, problem: impl Into<String>) -> Self {
-        Self { key: key.into(), value: value.to_string(), problem: problem.into() }
+        // A 500 KB string or a 300-digit number is quoted cut, not in full.
+        Self { key: key.into(), value: shorten(&value.to_string()), problem: problem.into() }
     }
 
     /// Attaches the file the field was read from.
@@ -118,5 +119,32 @@ impl Error {
     /// A checkpoint problem in `path`.
     pub fn checkpoint(path: &Path, message: impl Into<String>) -> Self {
         Error::Checkpoint { path: path.to_path_buf(), message: message.into() }
+    }
+}
+
+/// Most characters of a user's text quoted in a message: a 500 KB line is cut, not printed.
+pub const MAX_QUOTED_CHARS: usize = 120;
+
+/// `text` cut to [`MAX_QUOTED_CHARS`] characters, with how much was left out.
+pub fn shorten(text: &str) -> String {
+    match text.char_indices().nth(MAX_QUOTED_CHARS) {
+        None => text.to_string(),
+        Some((end, _)) => format!("{}... ({} more characters)", &text[..end], text[end..].chars().count()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Regression: errors printed huge numbers and 500 KB input lines in full.
+    #[test]
+    fn quoted_values_are_cut() {
+        let e = FieldError::new("lidar.max_range", 1e300, "must be between 0.1 and 1000");
+        assert!(e.to_string().len() < 300 && e.to_string().contains("more characters"), "{e}");
+        let long = "x".repeat(500_000);
+        let e = FieldError::new("map.train", &long, "no such map");
+        assert!(e.to_string().len() < 300, "{} characters", e.to_string().len());
+        assert_eq!(shorten("short"), "short");
     }
 }

@@ -17,6 +17,7 @@ use serde::Deserialize;
 
 use crate::error::{Error, Result};
 
+pub use crate::error::{MAX_QUOTED_CHARS, shorten};
 pub use atomic::{PAUSE_ENV, remove_stale_temp_files, write_atomic};
 pub use bundle::{BUNDLE_VERSION, Bundle, MAX_BUNDLE_BYTES};
 pub use crc::crc32;
@@ -73,17 +74,6 @@ pub fn version_problem(what: &str, found: u64, reads: u32) -> String {
 pub fn json_u64(bytes: &[u8], field: &str) -> Option<u64> {
     let value: serde_json::Value = serde_json::from_slice(bytes).ok()?;
     value.get(field)?.as_u64()
-}
-
-/// Most characters of a user's text quoted in a message: a 500 KB line is cut, not printed.
-pub const MAX_QUOTED_CHARS: usize = 120;
-
-/// `text` cut to [`MAX_QUOTED_CHARS`] characters, with how much was left out.
-pub fn shorten(text: &str) -> String {
-    match text.char_indices().nth(MAX_QUOTED_CHARS) {
-        None => text.to_string(),
-        Some((end, _)) => format!("{}... ({} more characters)", &text[..end], text[end..].chars().count()),
-    }
 }
 
 /// Parses a TOML file into `T`, naming the file (and the line, from the TOML parser) on error.
