@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::drive::dwa::DwaConfig;
 use crate::env::{EnvConfig, RewardConfig, ScenarioConfig};
 use crate::error::{Error, FieldError, Result};
 use crate::lidar::LidarConfig;
@@ -150,6 +151,9 @@ pub struct ExperimentConfig {
     pub planner: PlannerConfig,
     /// Waypoint following by the policy and the limits of every evaluated drive (`eval`).
     pub nav: NavConfig,
+    /// The Dynamic Window Approach, the classical local planner of `eval`'s `prm-dwa` and
+    /// `dwa`.
+    pub dwa: DwaConfig,
 }
 
 impl Validate for ExperimentConfig {
@@ -164,6 +168,7 @@ impl Validate for ExperimentConfig {
         self.train.validate()?;
         self.planner.validate()?;
         self.nav.validate()?;
+        self.dwa.validate()?;
         let obs_dim = crate::env::obs_dim(self.lidar.beams) as u64;
         let replay_bytes = self.agent.buffer_capacity as u64 * (2 * obs_dim + 5) * 4;
         if replay_bytes > MAX_REPLAY_BYTES {

@@ -11,6 +11,7 @@
 pub mod cli;
 pub mod config;
 pub mod curves;
+pub mod drive;
 pub mod env;
 pub mod error;
 pub mod escape;

@@ -160,11 +160,53 @@ pub fn drive_waypoints<P>(
     waypoints: &[Point],
     start: Pose,
     cfg: &NavConfig,
-    mut policy: P,
+    policy: P,
 ) -> Result<WaypointDrive>
 where
     P: FnMut(&[f32]) -> Result<[f32; 2]>,
 {
+    let mut controller = PolicyController { obs: vec![0.0f32; env.obs_dim()], policy };
+    drive_waypoints_with(env, known, waypoints, start, cfg, &mut controller)
+}
+
+/// The local controller a waypoint drive asks for each step's action: the learned policy
+/// ([`drive_waypoints`]) or a classical one such as DWA ([`crate::drive::dwa::Dwa`]).
+pub trait LocalController {
+    /// The action in [-1, 1]^2 (mapped to a command by [`NavEnv::action_to_command`]) for
+    /// `env`'s current state; `env.goal()` is the current waypoint, `known` the planners' map.
+    fn act(&mut self, env: &NavEnv, known: &World) -> Result<[f32; 2]>;
+
+    /// Whether the follower turns the robot in place itself while the waypoint is more than
+    /// `nav.turn_in_place_deg` off the heading, instead of asking the controller (default
+    /// true, for the policy; see [`NavConfig::turn_in_place_deg`]).
+    fn turns_in_place(&self) -> bool {
+        true
+    }
+}
+
+/// A policy (one observation to one action) as a local controller.
+struct PolicyController<P> {
+    obs: Vec<f32>,
+    policy: P,
+}
+
+impl<P: FnMut(&[f32]) -> Result<[f32; 2]>> LocalController for PolicyController<P> {
+    fn act(&mut self, env: &NavEnv, _known: &World) -> Result<[f32; 2]> {
+        env.observe(&mut self.obs);
+        (self.policy)(&self.obs)
+    }
+}
+
+/// [`drive_waypoints`] with any local controller: the same switching, line-of-sight, goal and
+/// time-limit rules, so `prm-ddpg` and `prm-dwa` differ only in what drives between waypoints.
+pub fn drive_waypoints_with<C: LocalController + ?Sized>(
+    env: &mut NavEnv,
+    known: &World,
+    waypoints: &[Point],
+    start: Pose,
+    cfg: &NavConfig,
+    controller: &mut C,
+) -> Result<WaypointDrive> {
     let goal = waypoints.last().copied().unwrap_or(start.position());
     let waypoints = if waypoints.is_empty() { std::slice::from_ref(&goal) } else { waypoints };
     let radius = env.robot().radius();
@@ -176,7 +218,6 @@ where
     env.reset(start, waypoints[k]);
     let mut trajectory = vec![start];
     let mut length = 0.0;
-    let mut obs = vec![0.0f32; env.obs_dim()];
     let mut turn_steps = 0;
     let finish = |trajectory, length, steps: usize, outcome, switches, turn_steps| WaypointDrive {
         drive: Drive { trajectory, length, time_s: steps as Real * dt, outcome },
@@ -200,13 +241,12 @@ where
         let pose = env.pose();
         let to = waypoints[k] - here;
         let off = wrap_angle(to.y.atan2(to.x) - pose.theta);
-        let action = if cfg.turn_in_place_deg < 180.0 && off.abs() > turn_limit {
+        let action = if controller.turns_in_place() && cfg.turn_in_place_deg < 180.0 && off.abs() > turn_limit {
             // Zero speed (the action's -1) and the full turn rate toward the waypoint.
             turn_steps += 1;
             [-1.0, if off > 0.0 { 1.0 } else { -1.0 }]
         } else {
-            env.observe(&mut obs);
-            policy(&obs)?
+            controller.act(env, known)?
         };
         let result = env.step(action);
         length += env.state().prev_cmd.0 * dt;

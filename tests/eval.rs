@@ -45,27 +45,29 @@ fn writes_tables_json_and_figures_and_repeats_exactly() {
     };
     let first = args(a.path().to_str().unwrap());
     let text = succeeds(&first.iter().map(String::as_str).collect::<Vec<_>>());
-    for method in ["PRM-DDPG", "PRM", "RRT", "DDPG"] {
+    for method in ["PRM-DDPG", "PRM", "RRT", "DDPG", "PRM-DWA", "DWA"] {
         assert!(text.contains(&format!("| {method} |")), "{text}");
     }
     assert!(text.contains("shortest path 17.085 m"), "{text}");
     let csv = read(a.path(), "table.csv");
     let rows: Vec<&str> = csv.lines().collect();
-    assert_eq!(rows.len(), 5, "{csv}");
+    assert_eq!(rows.len(), 7, "{csv}");
     assert!(rows.iter().all(|r| r.split(',').count() == rows[0].split(',').count()));
     let doc = json(a.path(), "results.json");
-    // Three seeds for each sampled method, one run of the deterministic policy alone.
-    assert_eq!(doc["records"].as_array().unwrap().len(), 3 * 3 + 1);
-    assert_eq!(doc["methods"].as_array().unwrap().len(), 4);
+    // Three seeds for each sampled method, one run of the deterministic policy alone and of
+    // DWA on the shortest path.
+    assert_eq!(doc["records"].as_array().unwrap().len(), 4 * 3 + 2);
+    assert_eq!(doc["methods"].as_array().unwrap().len(), 6);
     // PRM and PRM-DDPG drive the same roadmap's path in each run.
     let recs = doc["records"].as_array().unwrap();
     for run in 0..3 {
         let planned =
             |m: &str| recs.iter().find(|r| r["method"] == m && r["run"] == run).unwrap()["planned_length"].clone();
         assert_eq!(planned("prm"), planned("prm-ddpg"));
+        assert_eq!(planned("prm"), planned("prm-dwa"));
     }
-    assert!(json(a.path(), "timing.json").as_array().unwrap().len() == 3);
-    assert_eq!(json(a.path(), "paths.json").as_array().unwrap().len(), 4);
+    assert!(json(a.path(), "timing.json").as_array().unwrap().len() == 5);
+    assert_eq!(json(a.path(), "paths.json").as_array().unwrap().len(), 6);
     assert_eq!(&std::fs::read(a.path().join("paths.png")).unwrap()[1..4], b"PNG");
     assert!(read(a.path(), "paths.svg").contains("<svg"));
 
@@ -106,7 +108,7 @@ fn scenarios_with_unseen_obstacles() {
         .sqrt();
         assert!(d >= 5.0, "start-goal distance {d}");
     }
-    assert_eq!(doc["records"].as_array().unwrap().len(), 6 * 4);
+    assert_eq!(doc["records"].as_array().unwrap().len(), 6 * 6);
     for m in doc["methods"].as_array().unwrap() {
         let (lo, hi) = (m["success_ci95"][0].as_f64().unwrap(), m["success_ci95"][1].as_f64().unwrap());
         let rate = m["success_rate"].as_f64().unwrap();
@@ -206,8 +208,8 @@ fn refusals_name_what_to_fix() {
     );
     // An unknown method.
     fails_with(
-        &["eval", "--checkpoint", SHIPPED, "--map", "fe", "--methods", "prm,dwa"],
-        &["unknown method \"dwa\"", "prm-ddpg"],
+        &["eval", "--checkpoint", SHIPPED, "--map", "fe", "--methods", "prm,dwb"],
+        &["unknown method \"dwb\"", "prm-ddpg"],
     );
     // A start the robot fits but the planners' margin does not.
     fails_with(

@@ -27,8 +27,8 @@ pub struct EvalArgs {
     /// Goal x,y in metres (default: the map's goal).
     #[arg(long)]
     pub goal: Option<String>,
-    /// Methods, comma-separated: prm-ddpg, prm, rrt, ddpg.
-    #[arg(long, default_value = "prm-ddpg,prm,rrt,ddpg")]
+    /// Methods, comma-separated: prm-ddpg, prm, rrt, ddpg, prm-dwa, dwa.
+    #[arg(long, default_value = "prm-ddpg,prm,rrt,ddpg,prm-dwa,dwa")]
     pub methods: String,
     /// Master seed of the planners, scenarios and unseen obstacles.
     #[arg(long, default_value_t = 0)]
@@ -46,7 +46,7 @@ pub struct EvalArgs {
     /// Unseen obstacles per case: in the driven world, not in the planners' map.
     #[arg(long, default_value_t = 0)]
     pub unseen: usize,
-    /// Experiment file whose [planner] and [nav] sections to use (default: the built-in
+    /// Experiment file whose [planner], [nav] and [dwa] sections to use (default: the built-in
     /// defaults, which configs/ddpg.toml repeats). The robot, lidar and observation settings
     /// always come from the policy.
     #[arg(long)]
@@ -107,6 +107,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     };
     cfg.planner = settings.planner;
     cfg.nav = settings.nav;
+    cfg.dwa = settings.dwa;
     cfg.validate().map_err(|e| Error::Usage(e.to_string()))?;
     let map = load_map(&super::map_arg(&args.map))?;
     let known = Arc::new(map.world);

@@ -64,7 +64,7 @@ pub fn draw_paths(eval: &Evaluation, path: &Path) -> Result<()> {
                     width: 1,
                     label: Some(format!("{} path", p.kind.name().to_uppercase())),
                 });
-                if run.record.method == Method::PrmDdpg {
+                if matches!(run.record.method, Method::PrmDdpg | Method::PrmDwa) {
                     scene.layers.push(Layer::Points {
                         points: planned.points.clone(),
                         color: Rgb(60, 60, 60),

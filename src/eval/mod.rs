@@ -25,7 +25,8 @@ use crate::config::ExperimentConfig;
 use crate::env::ScenarioConfig;
 use crate::error::{Error, Result};
 use crate::geometry::{Point, Real};
-use crate::nav::drive_waypoints;
+use crate::drive::dwa::Dwa;
+use crate::nav::{drive_waypoints, drive_waypoints_with};
 use crate::planning::{Drive, DriveOutcome, Path, PlanStatus, Planned, PlannerKind, plan_once, pursue, reference_path};
 use crate::rl::Agent;
 use crate::rng;
@@ -56,11 +57,20 @@ pub enum Method {
     /// The policy alone, given the final goal.
     #[serde(rename = "ddpg")]
     Ddpg,
+    /// PRM waypoints driven by the Dynamic Window Approach, with the follower's rules of
+    /// PRM-DDPG ([`crate::drive::dwa`]).
+    #[serde(rename = "prm-dwa")]
+    PrmDwa,
+    /// The Dynamic Window Approach following the exact shortest path on the known map.
+    #[serde(rename = "dwa")]
+    Dwa,
 }
 
 impl Method {
-    /// All methods, in the order tables list them (the paper's Table I order, then DDPG).
-    pub const ALL: [Method; 4] = [Method::PrmDdpg, Method::Prm, Method::Rrt, Method::Ddpg];
+    /// All methods, in the order tables list them (the paper's Table I order, then DDPG, then
+    /// the classical local planner).
+    pub const ALL: [Method; 6] =
+        [Method::PrmDdpg, Method::Prm, Method::Rrt, Method::Ddpg, Method::PrmDwa, Method::Dwa];
 
     /// Command-line and file name.
     pub fn name(self) -> &'static str {
@@ -69,6 +79,8 @@ impl Method {
             Method::Prm => "prm",
             Method::Rrt => "rrt",
             Method::Ddpg => "ddpg",
+            Method::PrmDwa => "prm-dwa",
+            Method::Dwa => "dwa",
         }
     }
 
@@ -79,6 +91,8 @@ impl Method {
             Method::Prm => "PRM",
             Method::Rrt => "RRT",
             Method::Ddpg => "DDPG",
+            Method::PrmDwa => "PRM-DWA",
+            Method::Dwa => "DWA",
         }
     }
 
@@ -90,10 +104,17 @@ impl Method {
     /// The global planner the method starts with, if any.
     pub fn planner(self) -> Option<PlannerKind> {
         match self {
-            Method::PrmDdpg | Method::Prm => Some(PlannerKind::Prm),
+            Method::PrmDdpg | Method::Prm | Method::PrmDwa => Some(PlannerKind::Prm),
             Method::Rrt => Some(PlannerKind::Rrt),
+            Method::Dwa => Some(PlannerKind::Reference),
             Method::Ddpg => None,
         }
+    }
+
+    /// Whether the method draws nothing at random, so the query runs it once, not once per
+    /// planner seed.
+    pub fn deterministic(self) -> bool {
+        matches!(self, Method::Ddpg | Method::Dwa)
     }
 
     /// Parses a comma-separated list (`prm,rrt,prm-ddpg,ddpg`), keeping table order and
@@ -197,6 +218,9 @@ pub struct RunRecord {
     pub switches: Option<usize>,
     /// Steps the follower turned in place instead of asking the policy (`nav.turn_in_place_deg`).
     pub turn_steps: Option<usize>,
+    /// Stuck recoveries DWA started (`dwa.stuck_window_s`), for the DWA methods.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub escapes: Option<usize>,
     /// Planner wall-clock time, seconds (roadmap build included). Not part of the
     /// deterministic report: written to `timing.json`.
     #[serde(skip)]
@@ -480,7 +504,7 @@ impl Evaluator {
                     // Scenarios show a case's only run; the query shows one seed, and the
                     // policy alone (which runs only once) beside it.
                     let show =
-                        if scenarios { c == plan.show } else { run == plan.show || r.record.method == Method::Ddpg };
+                        if scenarios { c == plan.show } else { run == plan.show || r.record.method.deterministic() };
                     if show {
                         shown.push(r);
                     }
@@ -500,12 +524,13 @@ impl Evaluator {
         let mut prm: Option<Arc<Planned>> = None;
         let mut out = Vec::with_capacity(plan.methods.len());
         for &method in &plan.methods {
-            if method == Method::Ddpg && run > 0 {
+            if method.deterministic() && run > 0 {
                 continue;
             }
             let planned = match method.planner() {
                 Some(PlannerKind::Prm) if prm.is_some() => prm.clone(),
                 Some(kind) => {
+                    // The reference draws nothing; its stream name does not matter.
                     let stream = if kind == PlannerKind::Prm { "eval-prm" } else { "eval-rrt" };
                     let mut rng = rng::stream(plan.seed, stream, seed_index);
                     let p = Arc::new(self.plan(kind, known, case, &mut rng)?);
@@ -546,6 +571,7 @@ impl Evaluator {
             waypoints: path.as_ref().map(|p| p.points.len()),
             switches: None,
             turn_steps: None,
+            escapes: None,
             planning_time_s: planned.as_ref().map(|p| p.total_time_s()),
         };
         if method.planner().is_some() && path.is_none() {
@@ -562,6 +588,23 @@ impl Evaluator {
                 };
                 let path = path.as_ref().map(|p| p.points.clone()).unwrap_or_default();
                 pursue(actual, &self.robot, &Path::new(path), case.start, &pursuit)
+            }
+            (Method::PrmDwa | Method::Dwa, _) => {
+                let mut env = crate::train::make_env(&self.cfg, actual.clone())?;
+                let dwa = Dwa::new(&self.cfg.dwa, &self.robot, &self.cfg.lidar);
+                let path = path.as_ref().map(|p| p.points.clone()).unwrap_or_default();
+                // prm-dwa aims at the follower's waypoints; dwa at a carrot on its route, the
+                // shortest path on the known map, with the goal as the only waypoint.
+                let (mut dwa, waypoints) = match method {
+                    Method::PrmDwa => (dwa, path),
+                    _ => (dwa.with_route(&path), vec![case.goal]),
+                };
+                let wd = drive_waypoints_with(&mut env, known, &waypoints, case.start, nav, &mut dwa)?;
+                if method == Method::PrmDwa {
+                    record.switches = Some(wd.switches.len());
+                }
+                record.escapes = Some(dwa.escapes());
+                wd.drive
             }
             (Method::PrmDdpg | Method::Ddpg, Some(agent)) => {
                 let waypoints = match method {

@@ -1,0 +1,674 @@
+//! The Dynamic Window Approach (Fox, Burgard and Thrun 1997), the local planner ROS users know
+//! from move_base's `dwa_local_planner` and Nav2's DWB: every control period,
+//!
+//! 1. **sense**: turn the lidar's hits into points in the map frame and remember them for
+//!    `memory_s` seconds (a costmap's obstacle layer with decay); optionally add the known map
+//!    as a static layer;
+//! 2. **window**: sample commands `(v, w)` the robot can reach within one control period under
+//!    the acceleration limits `acc_v`, `acc_w` (and within `v_max`, `w_max`);
+//! 3. **simulate** each for `horizon_s` at constant `(v, w)` with the robot's exact arc
+//!    kinematics, and drop those whose disc would come within `inflation` of a remembered
+//!    point;
+//! 4. **score** the rest (lower is better): progress toward the target, heading at the end,
+//!    distance from the global path, clearance and speed, and drive the best;
+//! 5. **recover**: when the robot has stayed within `stuck_distance` of one point for
+//!    `stuck_window_s`, rotate in place toward the more open side, then drive for clearance
+//!    alone for a while (move_base's rotate recovery; the robot cannot back up: its speed is
+//!    never negative).
+//!
+//! The target is either the follower's current waypoint ([`crate::nav`], for `prm-dwa`) or,
+//! given a global route ([`Dwa::with_route`], for `dwa` on the shortest path), a carrot
+//! `lookahead` metres ahead of the robot's progress along it, as DWB's local goal.
+//!
+//! What it senses: by default exactly the policy's lidar reading (the environment's scan, its
+//! beams and noise), so the comparison with the learned policy is like for like; `beams > 0`
+//! gives it its own lidar (for example 360 beams over 360 degrees) casting in the driven world.
+//! `map_layer = true` also reads the known map (the planners' map, without unseen obstacles)
+//! by ray casts around the robot, as a costmap's static layer. Off by default: the policy does
+//! not read the map either.
+//!
+//! Everything is deterministic: no random numbers, and remembered points live in an ordered
+//! map, so the same inputs give the same commands.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{self, Validate};
+use crate::env::NavEnv;
+use crate::error::{Error, FieldError, Result};
+use crate::geometry::{CONTACT_TOLERANCE, Point, Real};
+use crate::lidar::{Lidar, LidarConfig};
+use crate::nav::LocalController;
+use crate::robot::{DiffDrive, Pose, integrate, wrap_angle};
+use crate::world::World;
+
+/// A beam reading within this of the lidar's maximum range counts as "nothing hit", metres:
+/// the lidar reports a miss as exactly the maximum range.
+const MISS_TOLERANCE: Real = 1e-9;
+/// Largest number of remembered points; beyond it the oldest are dropped first. 360 beams for
+/// 15 s at 10 Hz would be 54,000 points, but the memory is a grid of `memory_cell` cells, so
+/// this bounds only pathological configs (a 0.005 m cell on a large map).
+const MAX_MEMORY_POINTS: usize = 200_000;
+/// Slack on the admissibility test of a robot that is already closer than the inflation to a
+/// point: a trajectory may not bring it closer than now by more than this, metres.
+const NO_CLOSER_SLACK: Real = 1e-6;
+
+/// `[dwa]`: the Dynamic Window Approach's sensing, window, simulation, scoring and recovery.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DwaConfig {
+    /// Beams of DWA's own lidar (0, the default: use the policy's lidar reading as it is, the
+    /// like-for-like comparison). With beams > 0 it casts its own scan in the driven world,
+    /// spread evenly over `fov_deg`, with the policy lidar's range limits. Range 0 to 1,024.
+    pub beams: usize,
+    /// Field of view of its own lidar, degrees (default 360; used only when `beams > 0`).
+    /// Range 1 to 360.
+    pub fov_deg: Real,
+    /// Also read the known map as a static layer (default false: the policy does not read it).
+    pub map_layer: bool,
+    /// Rays cast over 360 degrees into the known map each step for the static layer (default
+    /// 180, 2 degrees apart: 3.5 cm between hits at 1 m). Range 8 to 4,096.
+    pub map_rays: usize,
+    /// How long each sampled command is simulated, seconds (default 2: 0.6 m at 0.3 m/s, as
+    /// DWB's `sim_time` 1.5 to 3 s). Range 0.2 to 10.
+    pub horizon_s: Real,
+    /// Simulation step along a trajectory, seconds (default 0.1, the control period: 3 cm at
+    /// 0.3 m/s, covered by the inflation). Range 0.01 to 1.
+    pub sim_step_s: Real,
+    /// Forward speeds sampled in the window (default 6). Range 2 to 64.
+    pub v_samples: usize,
+    /// Turn rates sampled in the window (default 21, odd so straight ahead is one). Range 3
+    /// to 256.
+    pub w_samples: usize,
+    /// Linear acceleration limit of the window, m/s^2 (default 1: full speed from rest in
+    /// 0.3 s, 3 cm of braking). The simulated robot itself has none; the window is DWA's
+    /// own. Range 0.01 to 1,000.
+    pub acc_v: Real,
+    /// Angular acceleration limit of the window, rad/s^2 (default 3.2, ROS's `acc_lim_theta`).
+    /// Range 0.01 to 1,000.
+    pub acc_w: Real,
+    /// A trajectory is dropped when the robot's disc comes closer than this to a sensed point,
+    /// metres (default 0.05: the points are samples of a surface, 3 cm apart along a
+    /// trajectory). Range 0 to 1.
+    pub inflation: Real,
+    /// Beyond the inflation, clearance up to this much more still costs (linearly less),
+    /// metres (default 0.3). Range 0.001 to 10.
+    pub clearance_range: Real,
+    /// Weight of progress toward the target: the change of distance at the trajectory's
+    /// closest approach, per `v_max * horizon_s` (default 1). Range 0 to 1,000.
+    pub goal_weight: Real,
+    /// Weight of the angle between the end heading and the target's direction, per pi
+    /// (default 0.3, Fox et al.'s heading term). Range 0 to 1,000.
+    pub heading_weight: Real,
+    /// Weight of the end pose's distance from the global route, per `v_max * horizon_s`
+    /// (default 0.3; only with a route, as DWB's PathDist). Range 0 to 1,000.
+    pub path_weight: Real,
+    /// Weight of the clearance cost, from 1 at the inflation to 0 at `clearance_range`
+    /// beyond it (default 0.4). Range 0 to 1,000.
+    pub clearance_weight: Real,
+    /// Weight of `1 - v / v_max` (default 0.2, Fox et al.'s velocity term). Range 0 to 1,000.
+    pub speed_weight: Real,
+    /// Distance of the carrot ahead of the robot's progress along the route, metres (default
+    /// 1). Range 0.05 to 100.
+    pub lookahead: Real,
+    /// How long a lidar hit is remembered, seconds (default 15; 0 keeps only the current
+    /// scan). Range 0 to 3,600.
+    pub memory_s: Real,
+    /// Cell of the memory grid: one point (the latest hit) is kept per cell, metres (default
+    /// 0.03). Range 0.005 to 1.
+    pub memory_cell: Real,
+    /// Seconds within `stuck_distance` of one point that count as stuck (default 6; 0 turns
+    /// recovery off). Range 0 to 3,600.
+    pub stuck_window_s: Real,
+    /// Radius of "not moving", metres (default 0.15). Range 0.001 to 10.
+    pub stuck_distance: Real,
+    /// Recovery first turns in place toward the more open side for this long, seconds
+    /// (default 2). Range 0 to 600.
+    pub escape_turn_s: Real,
+    /// Then drives scoring clearance and speed only, for this long, seconds (default 3).
+    /// Range 0 to 600.
+    pub escape_drive_s: Real,
+}
+
+impl Default for DwaConfig {
+    fn default() -> Self {
+        Self {
+            beams: 0,
+            fov_deg: 360.0,
+            map_layer: false,
+            map_rays: 180,
+            horizon_s: 2.0,
+            sim_step_s: 0.1,
+            v_samples: 6,
+            w_samples: 21,
+            acc_v: 1.0,
+            acc_w: 3.2,
+            inflation: 0.05,
+            clearance_range: 0.3,
+            goal_weight: 1.0,
+            heading_weight: 0.3,
+            path_weight: 0.3,
+            clearance_weight: 0.4,
+            speed_weight: 0.2,
+            lookahead: 1.0,
+            memory_s: 15.0,
+            memory_cell: 0.03,
+            stuck_window_s: 6.0,
+            stuck_distance: 0.15,
+            escape_turn_s: 2.0,
+            escape_drive_s: 3.0,
+        }
+    }
+}
+
+impl Validate for DwaConfig {
+    fn validate(&self) -> Result<(), FieldError> {
+        config::count_in_range("dwa.beams", self.beams, 0, crate::lidar::MAX_BEAMS)?;
+        config::in_range("dwa.fov_deg", self.fov_deg, 1.0, 360.0)?;
+        config::count_in_range("dwa.map_rays", self.map_rays, 8, 4096)?;
+        config::in_range("dwa.horizon_s", self.horizon_s, 0.2, 10.0)?;
+        config::in_range("dwa.sim_step_s", self.sim_step_s, 0.01, 1.0)?;
+        if self.sim_step_s > self.horizon_s {
+            return Err(FieldError::new(
+                "dwa.sim_step_s",
+                self.sim_step_s,
+                format!("must be at most dwa.horizon_s ({})", self.horizon_s),
+            ));
+        }
+        config::count_in_range("dwa.v_samples", self.v_samples, 2, 64)?;
+        config::count_in_range("dwa.w_samples", self.w_samples, 3, 256)?;
+        config::in_range("dwa.acc_v", self.acc_v, 0.01, 1000.0)?;
+        config::in_range("dwa.acc_w", self.acc_w, 0.01, 1000.0)?;
+        config::in_range("dwa.inflation", self.inflation, 0.0, 1.0)?;
+        config::in_range("dwa.clearance_range", self.clearance_range, 1e-3, 10.0)?;
+        for (key, w) in [
+            ("dwa.goal_weight", self.goal_weight),
+            ("dwa.heading_weight", self.heading_weight),
+            ("dwa.path_weight", self.path_weight),
+            ("dwa.clearance_weight", self.clearance_weight),
+            ("dwa.speed_weight", self.speed_weight),
+        ] {
+            config::in_range(key, w, 0.0, 1000.0)?;
+        }
+        config::in_range("dwa.lookahead", self.lookahead, 0.05, 100.0)?;
+        config::in_range("dwa.memory_s", self.memory_s, 0.0, 3600.0)?;
+        config::in_range("dwa.memory_cell", self.memory_cell, 0.005, 1.0)?;
+        config::in_range("dwa.stuck_window_s", self.stuck_window_s, 0.0, 3600.0)?;
+        config::in_range("dwa.stuck_distance", self.stuck_distance, 1e-3, 10.0)?;
+        config::in_range("dwa.escape_turn_s", self.escape_turn_s, 0.0, 600.0)?;
+        config::in_range("dwa.escape_drive_s", self.escape_drive_s, 0.0, 600.0)?;
+        Ok(())
+    }
+}
+
+impl DwaConfig {
+    /// The lidar DWA reads: its own (`beams > 0`) or the policy's, `policy`.
+    fn lidar(&self, policy: &LidarConfig) -> Lidar {
+        if self.beams == 0 {
+            return Lidar::new(policy.clone());
+        }
+        // Beams spread evenly; over a full circle the last beam stops one step short of the
+        // first, so no direction is read twice.
+        let fov = self.fov_deg.to_radians();
+        let closed = self.fov_deg >= 360.0;
+        let half_angle = if closed || self.beams == 1 {
+            0.5 * fov * (self.beams as Real - 1.0).max(0.0) / self.beams as Real
+        } else {
+            0.5 * fov
+        };
+        Lidar::new(LidarConfig { beams: self.beams, half_angle, noise_std: 0.0, ..policy.clone() })
+    }
+}
+
+/// What one control step of DWA reads.
+#[derive(Debug, Clone, Copy)]
+pub struct Sensed<'a> {
+    /// The robot's pose, map frame.
+    pub pose: Pose,
+    /// The command executed in the last period `(v, w)`, m/s and rad/s: the window's centre.
+    pub velocity: (Real, Real),
+    /// Time since the drive began, seconds (the memory's clock).
+    pub time_s: Real,
+    /// Lidar ranges, metres, one per beam of the lidar DWA was built with.
+    pub ranges: &'a [Real],
+    /// The known map, read as a static layer when `map_layer` is on.
+    pub known: Option<&'a World>,
+    /// Where to go: the current waypoint (ignored when following a route).
+    pub target: Point,
+}
+
+/// What DWA decided in one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    /// Forward speed, m/s.
+    pub v: Real,
+    /// Turn rate, rad/s.
+    pub w: Real,
+    /// How it was chosen.
+    pub mode: Mode,
+}
+
+/// How a command was chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// The best-scoring admissible sample.
+    Scored,
+    /// No sample was admissible: braking while turning toward the target.
+    Blocked,
+    /// Stuck recovery, turning in place.
+    EscapeTurn,
+    /// Stuck recovery, driving for clearance only.
+    EscapeDrive,
+}
+
+/// A global route with the robot's progress along it.
+#[derive(Debug, Clone)]
+struct Route {
+    pts: Vec<Point>,
+    /// Arc length at each vertex.
+    cum: Vec<Real>,
+    /// The robot's progress, metres along the route; only moves forward.
+    s: Real,
+}
+
+impl Route {
+    fn new(points: &[Point]) -> Option<Self> {
+        let pts = points.to_vec();
+        if pts.is_empty() {
+            return None;
+        }
+        let mut cum = vec![0.0];
+        for w in pts.windows(2) {
+            cum.push(cum.last().copied().unwrap_or(0.0) + (w[1] - w[0]).norm());
+        }
+        Some(Self { pts, cum, s: 0.0 })
+    }
+
+    fn total(&self) -> Real {
+        self.cum.last().copied().unwrap_or(0.0)
+    }
+
+    /// The point at arc length `s`, clamped to the route.
+    fn at(&self, s: Real) -> Point {
+        let s = s.clamp(0.0, self.total());
+        let k = self.cum.partition_point(|&c| c <= s).clamp(1, self.pts.len().max(2) - 1);
+        if self.pts.len() < 2 {
+            return self.pts[0];
+        }
+        let (a, b) = (self.pts[k - 1], self.pts[k]);
+        let len = self.cum[k] - self.cum[k - 1];
+        if len <= 0.0 { b } else { a + (b - a) * ((s - self.cum[k - 1]) / len) }
+    }
+
+    /// The nearest point of the route to `p` among arc lengths in `[from, to]`: (arc length,
+    /// distance).
+    fn nearest(&self, p: &Point, from: Real, to: Real) -> (Real, Real) {
+        if self.pts.len() < 2 {
+            return (0.0, (self.pts[0] - p).norm());
+        }
+        let (mut best_s, mut best_d) = (from, (self.at(from) - p).norm());
+        for k in 1..self.pts.len() {
+            if self.cum[k] < from {
+                continue;
+            }
+            if self.cum[k - 1] > to {
+                break;
+            }
+            let (a, b) = (self.pts[k - 1], self.pts[k]);
+            let ab = b - a;
+            let len2 = ab.norm_squared();
+            let t = if len2 > 0.0 { ((p - a).dot(&ab) / len2).clamp(0.0, 1.0) } else { 0.0 };
+            let s = (self.cum[k - 1] + t * (self.cum[k] - self.cum[k - 1])).clamp(from, to);
+            let d = (self.at(s) - p).norm();
+            if d < best_d {
+                (best_s, best_d) = (s, d);
+            }
+        }
+        (best_s, best_d)
+    }
+}
+
+/// One remembered lidar hit.
+#[derive(Debug, Clone, Copy)]
+struct Hit {
+    at: Point,
+    time_s: Real,
+}
+
+/// Stuck detection and recovery state.
+#[derive(Debug, Clone, Copy)]
+struct Recovery {
+    /// Where the robot was when it last moved `stuck_distance` away, and when.
+    anchor: Point,
+    anchor_time_s: Real,
+    /// Recovery turns in place until this time, then drives for clearance until `drive_until`.
+    turn_until: Real,
+    drive_until: Real,
+    /// +1 to turn left, -1 right.
+    turn_dir: Real,
+}
+
+/// A DWA controller for one drive (it remembers what it saw: build a new one per drive).
+#[derive(Debug, Clone)]
+pub struct Dwa {
+    cfg: DwaConfig,
+    robot: DiffDrive,
+    lidar: Lidar,
+    /// Whether the scan comes from the environment (the policy's lidar) or is cast here.
+    own_scan: bool,
+    route: Option<Route>,
+    /// Remembered hits, one per memory cell, keyed by cell.
+    memory: BTreeMap<(i64, i64), Hit>,
+    recovery: Option<Recovery>,
+    /// Scratch: this step's obstacle points near the robot.
+    local: Vec<Point>,
+    /// Scratch: this step's scan when DWA casts its own.
+    ranges: Vec<Real>,
+    /// Recoveries started so far.
+    escapes: usize,
+}
+
+impl Dwa {
+    /// A controller for `robot`, reading the policy's lidar `policy_lidar` (or its own, see
+    /// [`DwaConfig::beams`]). `cfg` must be valid ([`Validate`]).
+    pub fn new(cfg: &DwaConfig, robot: &DiffDrive, policy_lidar: &LidarConfig) -> Self {
+        let lidar = cfg.lidar(policy_lidar);
+        Self {
+            cfg: cfg.clone(),
+            robot: robot.clone(),
+            own_scan: cfg.beams > 0,
+            ranges: vec![0.0; lidar.beams()],
+            lidar,
+            route: None,
+            memory: BTreeMap::new(),
+            recovery: None,
+            local: Vec::new(),
+            escapes: 0,
+        }
+    }
+
+    /// The same controller following `route` (a global path, start to goal) with a carrot
+    /// `lookahead` ahead of its progress, instead of the follower's waypoint. An empty route is
+    /// ignored.
+    pub fn with_route(mut self, route: &[Point]) -> Self {
+        self.route = Route::new(route);
+        self
+    }
+
+    /// The lidar it reads: the beams `Sensed::ranges` must match.
+    pub fn lidar(&self) -> &Lidar {
+        &self.lidar
+    }
+
+    /// Points remembered now.
+    pub fn remembered(&self) -> usize {
+        self.memory.len()
+    }
+
+    /// Stuck recoveries started so far.
+    pub fn escapes(&self) -> usize {
+        self.escapes
+    }
+
+    /// One control step: remember the scan, pick the command.
+    ///
+    /// Fails only when `sensed.ranges` does not have one range per beam of [`Dwa::lidar`].
+    pub fn step(&mut self, sensed: &Sensed) -> Result<Decision> {
+        if sensed.ranges.len() != self.lidar.beams() {
+            return Err(Error::Usage(format!(
+                "DWA reads a lidar of {} beams but got {} ranges: set dwa.beams to 0 to read the policy's lidar",
+                self.lidar.beams(),
+                sensed.ranges.len()
+            )));
+        }
+        let pose = sensed.pose;
+        let here = pose.position();
+        self.remember(&pose, sensed.ranges, sensed.time_s);
+        let reach = self.reach();
+        self.gather(&here, reach, sensed.known);
+        let target = match &mut self.route {
+            Some(route) => {
+                let window = 2.0 * self.cfg.lookahead;
+                let (s, _) = route.nearest(&here, route.s, route.s + window);
+                route.s = s;
+                route.at(s + self.cfg.lookahead)
+            }
+            None => sensed.target,
+        };
+        if let Some(d) = self.recover(&here, sensed) {
+            return Ok(d);
+        }
+        let escaping = self.recovery.is_some_and(|r| sensed.time_s < r.drive_until);
+        Ok(self.choose(&pose, sensed.velocity, &target, escaping))
+    }
+
+    /// How far from the robot a point can matter this step: the farthest a trajectory
+    /// reaches, plus the disc, the inflation and the clearance range.
+    fn reach(&self) -> Real {
+        self.robot.config.v_max * self.cfg.horizon_s
+            + self.robot.radius()
+            + self.cfg.inflation
+            + self.cfg.clearance_range
+    }
+
+    /// Adds the scan's hits to the memory and forgets hits older than `memory_s`.
+    fn remember(&mut self, pose: &Pose, ranges: &[Real], now: Real) {
+        let origin = pose.position();
+        let max_range = self.lidar.config.max_range;
+        let cell = self.cfg.memory_cell;
+        for (r, a) in ranges.iter().zip(self.lidar.angles()) {
+            if *r >= max_range - MISS_TOLERANCE || !r.is_finite() {
+                continue;
+            }
+            let (s, c) = (pose.theta + a).sin_cos();
+            let at = Point::new(origin.x + r * c, origin.y + r * s);
+            let key = ((at.x / cell).floor() as i64, (at.y / cell).floor() as i64);
+            self.memory.insert(key, Hit { at, time_s: now });
+        }
+        let oldest = now - self.cfg.memory_s;
+        self.memory.retain(|_, h| h.time_s >= oldest - MISS_TOLERANCE);
+        if self.memory.len() > MAX_MEMORY_POINTS {
+            let mut times: Vec<Real> = self.memory.values().map(|h| h.time_s).collect();
+            times.sort_by(Real::total_cmp);
+            let cut = times[self.memory.len() - MAX_MEMORY_POINTS];
+            self.memory.retain(|_, h| h.time_s >= cut);
+        }
+    }
+
+    /// Fills `local` with the remembered points within `reach` of `here`, and the known map's
+    /// ray hits when the static layer is on.
+    fn gather(&mut self, here: &Point, reach: Real, known: Option<&World>) {
+        self.local.clear();
+        let reach2 = reach * reach;
+        self.local.extend(self.memory.values().map(|h| h.at).filter(|p| (p - here).norm_squared() <= reach2));
+        if let (true, Some(map)) = (self.cfg.map_layer, known) {
+            let n = self.cfg.map_rays;
+            for k in 0..n {
+                let a = std::f64::consts::TAU * k as Real / n as Real;
+                if let Some(r) = map.cast_ray(here, a, reach) {
+                    let (s, c) = a.sin_cos();
+                    self.local.push(Point::new(here.x + r * c, here.y + r * s));
+                }
+            }
+        }
+    }
+
+    /// Stuck detection: returns the recovery's turn while one is turning.
+    fn recover(&mut self, here: &Point, sensed: &Sensed) -> Option<Decision> {
+        let now = sensed.time_s;
+        let cfg = &self.cfg;
+        let rec = self.recovery.get_or_insert(Recovery {
+            anchor: *here,
+            anchor_time_s: now,
+            turn_until: Real::NEG_INFINITY,
+            drive_until: Real::NEG_INFINITY,
+            turn_dir: 1.0,
+        });
+        if (here - rec.anchor).norm() > cfg.stuck_distance {
+            rec.anchor = *here;
+            rec.anchor_time_s = now;
+        }
+        if cfg.stuck_window_s > 0.0 && now >= rec.drive_until && now - rec.anchor_time_s >= cfg.stuck_window_s {
+            // Turn toward the side whose nearest point is farther away.
+            let (mut left, mut right) = (Real::INFINITY, Real::INFINITY);
+            let th = sensed.pose.theta;
+            for p in &self.local {
+                let d = p - here;
+                let side = th.cos() * d.y - th.sin() * d.x;
+                let dist = d.norm();
+                if side >= 0.0 {
+                    left = left.min(dist);
+                } else {
+                    right = right.min(dist);
+                }
+            }
+            rec.turn_dir = if left >= right { 1.0 } else { -1.0 };
+            rec.turn_until = now + cfg.escape_turn_s;
+            rec.drive_until = rec.turn_until + cfg.escape_drive_s;
+            rec.anchor = *here;
+            rec.anchor_time_s = rec.drive_until;
+            self.escapes += 1;
+        }
+        if now < rec.turn_until {
+            let dw = cfg.acc_w * self.robot.config.dt;
+            let (v0, w0) = sensed.velocity;
+            let v = (v0 - cfg.acc_v * self.robot.config.dt).max(0.0);
+            let w = (rec.turn_dir * self.robot.config.w_max).clamp(w0 - dw, w0 + dw);
+            return Some(Decision { v, w, mode: Mode::EscapeTurn });
+        }
+        None
+    }
+
+    /// Samples the dynamic window, simulates, drops colliding samples and scores the rest.
+    fn choose(&self, pose: &Pose, velocity: (Real, Real), target: &Point, escaping: bool) -> Decision {
+        let cfg = &self.cfg;
+        let rc = &self.robot.config;
+        let here = pose.position();
+        let (v0, w0) = self.robot.clamp(velocity.0, velocity.1);
+        let (dv, dw) = (cfg.acc_v * rc.dt, cfg.acc_w * rc.dt);
+        let (v_lo, v_hi) = ((v0 - dv).max(0.0), (v0 + dv).min(rc.v_max));
+        let (w_lo, w_hi) = ((w0 - dw).max(-rc.w_max), (w0 + dw).min(rc.w_max));
+        let steps = (cfg.horizon_s / cfg.sim_step_s).round().max(1.0) as usize;
+        let radius = rc.radius;
+        // Closest point now: a robot already inside the inflation may keep its distance.
+        let now_d2 = self.local.iter().map(|p| (p - here).norm_squared()).fold(Real::INFINITY, Real::min);
+        let limit = (radius + cfg.inflation).min(now_d2.sqrt() - NO_CLOSER_SLACK).max(radius + CONTACT_TOLERANCE);
+        let limit2 = limit * limit;
+        let far2 = (radius + cfg.inflation + cfg.clearance_range).powi(2);
+        let scale = (rc.v_max * cfg.horizon_s).max(CONTACT_TOLERANCE);
+        let d_now = (target - here).norm();
+        let route_scored = self.route.is_some() && cfg.path_weight > 0.0 && !escaping;
+        let mut best: Option<(Real, Real, Real)> = None;
+        for i in 0..cfg.v_samples {
+            let v = v_lo + (v_hi - v_lo) * i as Real / (cfg.v_samples - 1) as Real;
+            for j in 0..cfg.w_samples {
+                let w = w_lo + (w_hi - w_lo) * j as Real / (cfg.w_samples - 1) as Real;
+                let mut min_d2 = far2;
+                let mut closest = d_now;
+                let mut end = *pose;
+                let mut ok = true;
+                for k in 1..=steps {
+                    end = integrate(*pose, v, w, k as Real * cfg.sim_step_s);
+                    let p = end.position();
+                    for q in &self.local {
+                        let d2 = (q - p).norm_squared();
+                        if d2 < min_d2 {
+                            min_d2 = d2;
+                        }
+                    }
+                    if min_d2 < limit2 {
+                        ok = false;
+                        break;
+                    }
+                    closest = closest.min((target - p).norm());
+                }
+                if !ok {
+                    continue;
+                }
+                let gap = min_d2.sqrt() - radius - cfg.inflation;
+                let clearance = 1.0 - (gap / cfg.clearance_range).clamp(0.0, 1.0);
+                let speed = 1.0 - v / rc.v_max;
+                let cost = if escaping {
+                    cfg.clearance_weight * clearance + cfg.speed_weight * speed
+                } else {
+                    let e = end.position();
+                    let to = target - e;
+                    let heading = if to.norm() > CONTACT_TOLERANCE {
+                        wrap_angle(to.y.atan2(to.x) - end.theta).abs() / std::f64::consts::PI
+                    } else {
+                        0.0
+                    };
+                    let path = match (&self.route, route_scored) {
+                        (Some(route), true) => {
+                            let (_, d) = route.nearest(&e, route.s, route.s + 2.0 * cfg.lookahead + scale);
+                            d / scale
+                        }
+                        _ => 0.0,
+                    };
+                    cfg.goal_weight * (closest - d_now) / scale
+                        + cfg.heading_weight * heading
+                        + cfg.path_weight * path
+                        + cfg.clearance_weight * clearance
+                        + cfg.speed_weight * speed
+                };
+                if best.is_none_or(|(c, _, _)| cost < c) {
+                    best = Some((cost, v, w));
+                }
+            }
+        }
+        match best {
+            Some((_, v, w)) => Decision { v, w, mode: Mode::Scored },
+            None => {
+                // Nothing admissible: brake as hard as the window allows, turning toward the
+                // target (turning in place cannot bring the disc closer to anything).
+                let to = target - here;
+                let off = wrap_angle(to.y.atan2(to.x) - pose.theta);
+                let w = (off.signum() * rc.w_max).clamp(w_lo, w_hi);
+                Decision { v: v_lo, w, mode: Mode::Blocked }
+            }
+        }
+    }
+
+    /// The action in [-1, 1]^2 that [`NavEnv::action_to_command`] maps to `(v, w)`.
+    fn action(&self, v: Real, w: Real) -> [f32; 2] {
+        let rc = &self.robot.config;
+        [(2.0 * v / rc.v_max - 1.0) as f32, (w / rc.w_max) as f32]
+    }
+}
+
+impl LocalController for Dwa {
+    /// Reads the environment's pose, last command, step clock and (by default) its scan; aims
+    /// at the environment's goal, the follower's current waypoint, unless a route was given.
+    fn act(&mut self, env: &NavEnv, known: &World) -> Result<[f32; 2]> {
+        let pose = env.pose();
+        if self.own_scan {
+            let mut ranges = std::mem::take(&mut self.ranges);
+            self.lidar.scan_into(env.world(), &pose, &mut ranges);
+            self.ranges = ranges;
+        } else {
+            self.ranges.clear();
+            self.ranges.extend_from_slice(env.scan());
+        }
+        let ranges = std::mem::take(&mut self.ranges);
+        let sensed = Sensed {
+            pose,
+            velocity: env.state().prev_cmd,
+            time_s: env.steps() as Real * self.robot.config.dt,
+            ranges: &ranges,
+            known: Some(known),
+            target: env.goal(),
+        };
+        let decision = self.step(&sensed);
+        self.ranges = ranges;
+        let d = decision?;
+        Ok(self.action(d.v, d.w))
+    }
+
+    /// DWA turns in place when its own scores say so; the follower's rule, a crutch for the
+    /// policy's goal-angle flip behind the robot, does not apply.
+    fn turns_in_place(&self) -> bool {
+        false
+    }
+}

@@ -1,0 +1,3 @@
+//! Local controllers that turn a route into commands.
+
+pub mod dwa;

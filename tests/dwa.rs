@@ -1,0 +1,179 @@
+//! The Dynamic Window Approach on the paper's maps and on hand-made worlds: it drives FE's and
+//! SE's queries to the goal, it does not drive into an obstacle the map lacks, its config is
+//! checked key by key, and it is deterministic.
+
+use std::path::Path as FsPath;
+use std::sync::Arc;
+
+use prm_ddpg::config::{ExperimentConfig, Validate};
+use prm_ddpg::drive::dwa::{Dwa, DwaConfig};
+use prm_ddpg::geometry::{Point, Real};
+use prm_ddpg::maps::load_map;
+use prm_ddpg::nav::{NavConfig, WaypointDrive, drive_waypoints_with};
+use prm_ddpg::planning::{DriveOutcome, Prm, PrmConfig, ReferenceConfig, reference_path};
+use prm_ddpg::robot::{DiffDrive, Pose};
+use prm_ddpg::world::{Obstacle, World};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// Drives with DWA from `start` in `actual`, planning on `known`: along `route` (a carrot on it)
+/// when given, else through `waypoints` with the follower's rules.
+fn drive(
+    known: &World,
+    actual: &World,
+    start: Pose,
+    waypoints: &[Point],
+    route: Option<&[Point]>,
+    dwa_cfg: &DwaConfig,
+    nav: &NavConfig,
+) -> (WaypointDrive, usize) {
+    let cfg = ExperimentConfig { dwa: dwa_cfg.clone(), nav: nav.clone(), ..ExperimentConfig::default() };
+    let mut env = prm_ddpg::train::make_env(&cfg, Arc::new(actual.clone())).expect("env");
+    let robot = DiffDrive::new(cfg.robot.clone());
+    let dwa = Dwa::new(&cfg.dwa, &robot, &cfg.lidar);
+    let mut dwa = match route {
+        Some(r) => dwa.with_route(r),
+        None => dwa,
+    };
+    let out = drive_waypoints_with(&mut env, known, waypoints, start, &cfg.nav, &mut dwa).expect("drive");
+    (out, dwa.escapes())
+}
+
+fn shortest(world: &World, start: Point, goal: Point) -> Vec<Point> {
+    let plan = reference_path(world, 0.2, &start, &goal, &ReferenceConfig::default()).expect("reference");
+    plan.path.expect("a path").points
+}
+
+/// The smallest gap between the robot's disc and anything in `world` along the trajectory.
+fn min_gap(world: &World, out: &WaypointDrive) -> Real {
+    out.drive.trajectory.iter().map(|p| world.clearance(&p.position()) - 0.2).fold(Real::INFINITY, Real::min)
+}
+
+#[test]
+fn dwa_drives_the_paper_queries_to_the_goal() {
+    for name in ["fe", "se"] {
+        let map = load_map(FsPath::new(name)).expect("built-in map");
+        let (start, goal) = (map.start.expect("start"), map.goal.expect("goal"));
+        let route = shortest(&map.world, start, goal);
+        let heading = (route[1] - route[0]).y.atan2((route[1] - route[0]).x);
+        let pose = Pose::new(start.x, start.y, heading);
+        let nav = NavConfig::default();
+        // On the shortest path, as the `dwa` method.
+        let (out, _) = drive(&map.world, &map.world, pose, &[goal], Some(&route), &DwaConfig::default(), &nav);
+        assert_eq!(out.drive.outcome, DriveOutcome::Arrived, "{name}: dwa after {} s", out.drive.time_s);
+        assert!(min_gap(&map.world, &out) >= 0.0, "{name}");
+        // Through PRM waypoints, as `prm-dwa` (the planners' 0.15 m margin).
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let mut prm = Prm::build(&map.world, 0.35, &PrmConfig::default(), &mut rng);
+        let plan = prm.query(&start, &goal, &mut rng);
+        let wps = plan.path.expect("PRM solves the query").points;
+        let (out, _) = drive(&map.world, &map.world, pose, &wps, None, &DwaConfig::default(), &nav);
+        assert_eq!(out.drive.outcome, DriveOutcome::Arrived, "{name}: prm-dwa after {} s", out.drive.time_s);
+        assert!(!out.switches.is_empty());
+    }
+}
+
+#[test]
+fn an_unmapped_box_on_the_way_is_steered_around_or_stopped_at() {
+    let known = World::new("open", 10.0, 10.0, vec![]).expect("world");
+    let start = Pose::new(1.0, 5.0, 0.0);
+    let goal = Point::new(8.0, 5.0);
+    let nav = NavConfig { time_limit_s: 60.0, ..NavConfig::default() };
+    // A box across the straight line: DWA goes around it.
+    let boxed = known.with_extra_obstacles(&[Obstacle::Rect { min: [4.5, 4.4], max: [5.0, 5.6] }]).expect("world");
+    let route = [start.position(), goal];
+    for route in [Some(&route[..]), None] {
+        let (out, _) = drive(&known, &boxed, start, &[goal], route, &DwaConfig::default(), &nav);
+        assert_eq!(out.drive.outcome, DriveOutcome::Arrived, "route {route:?}");
+        assert!(min_gap(&boxed, &out) > 0.0);
+        // It did leave the straight line to pass the box.
+        assert!(out.drive.trajectory.iter().any(|p| (p.y - 5.0).abs() > 0.6 + 0.2));
+    }
+    // A wall from border to border: nothing gets through, and DWA stops short without touching.
+    let walled = known.with_extra_obstacles(&[Obstacle::Rect { min: [4.5, 0.0], max: [5.0, 10.0] }]).expect("world");
+    let nav = NavConfig { time_limit_s: 40.0, ..NavConfig::default() };
+    let (out, escapes) = drive(&known, &walled, start, &[goal], Some(&route), &DwaConfig::default(), &nav);
+    assert_eq!(out.drive.outcome, DriveOutcome::TimedOut);
+    assert!(min_gap(&walled, &out) > 0.0);
+    assert!(out.drive.trajectory.iter().all(|p| p.x < 4.5 - 0.2));
+    // Stuck before the wall, it tried to recover.
+    assert!(escapes >= 1);
+    // With recovery off it still never touches the wall.
+    let still = DwaConfig { stuck_window_s: 0.0, ..DwaConfig::default() };
+    let (out, escapes) = drive(&known, &walled, start, &[goal], Some(&route), &still, &nav);
+    assert_eq!((out.drive.outcome, escapes), (DriveOutcome::TimedOut, 0));
+    assert!(min_gap(&walled, &out) > 0.0);
+}
+
+#[test]
+fn the_map_layer_and_a_dense_lidar_see_what_seven_beams_miss() {
+    // A thin post just off the straight line, beside the robot's path: both options work.
+    let known = World::new("post", 10.0, 10.0, vec![Obstacle::Circle { center: [5.0, 5.3], radius: 0.15 }])
+        .expect("world");
+    let start = Pose::new(1.0, 5.0, 0.0);
+    let goal = Point::new(8.0, 5.0);
+    let route = shortest(&known, start.position(), goal);
+    let nav = NavConfig { time_limit_s: 60.0, ..NavConfig::default() };
+    for cfg in [
+        DwaConfig::default(),
+        DwaConfig { map_layer: true, ..DwaConfig::default() },
+        DwaConfig { beams: 360, ..DwaConfig::default() },
+    ] {
+        let (out, _) = drive(&known, &known, start, &[goal], Some(&route), &cfg, &nav);
+        assert_eq!(out.drive.outcome, DriveOutcome::Arrived, "{cfg:?}");
+        assert!(min_gap(&known, &out) > 0.0);
+    }
+}
+
+#[test]
+fn the_same_inputs_give_the_same_trajectory() {
+    let map = load_map(FsPath::new("fe")).expect("built-in map");
+    let (start, goal) = (map.start.expect("start"), map.goal.expect("goal"));
+    let route = shortest(&map.world, start, goal);
+    let actual = map
+        .world
+        .with_extra_obstacles(&[Obstacle::Circle { center: [6.0, 6.0], radius: 0.25 }])
+        .expect("world");
+    let pose = Pose::new(start.x, start.y, 0.3);
+    let nav = NavConfig::default();
+    let a = drive(&map.world, &actual, pose, &[goal], Some(&route), &DwaConfig::default(), &nav);
+    let b = drive(&map.world, &actual, pose, &[goal], Some(&route), &DwaConfig::default(), &nav);
+    assert_eq!(a.0, b.0);
+    assert_eq!(a.1, b.1);
+}
+
+#[test]
+fn config_values_out_of_range_are_refused_naming_the_key() {
+    assert!(DwaConfig::default().validate().is_ok());
+    let cases = [
+        (DwaConfig { horizon_s: 0.0, ..DwaConfig::default() }, "dwa.horizon_s"),
+        (DwaConfig { horizon_s: Real::NAN, ..DwaConfig::default() }, "dwa.horizon_s"),
+        (DwaConfig { sim_step_s: 0.5, horizon_s: 0.3, ..DwaConfig::default() }, "dwa.sim_step_s"),
+        (DwaConfig { v_samples: 1, ..DwaConfig::default() }, "dwa.v_samples"),
+        (DwaConfig { w_samples: 1_000, ..DwaConfig::default() }, "dwa.w_samples"),
+        (DwaConfig { acc_v: 0.0, ..DwaConfig::default() }, "dwa.acc_v"),
+        (DwaConfig { beams: 5_000, ..DwaConfig::default() }, "dwa.beams"),
+        (DwaConfig { fov_deg: 400.0, ..DwaConfig::default() }, "dwa.fov_deg"),
+        (DwaConfig { clearance_weight: -1.0, ..DwaConfig::default() }, "dwa.clearance_weight"),
+        (DwaConfig { memory_s: -1.0, ..DwaConfig::default() }, "dwa.memory_s"),
+        (DwaConfig { memory_cell: 0.0, ..DwaConfig::default() }, "dwa.memory_cell"),
+        (DwaConfig { stuck_distance: 0.0, ..DwaConfig::default() }, "dwa.stuck_distance"),
+    ];
+    for (cfg, key) in cases {
+        let err = cfg.validate().expect_err(key);
+        assert_eq!(err.key, key);
+        assert!(err.to_string().starts_with(key), "{err}");
+    }
+    // In an experiment file: unknown keys are refused, left-out keys take their defaults.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let file = dir.path().join("x.toml");
+    std::fs::write(&file, "[dwa]\nhorizon = 2.0\n").expect("write");
+    let err = ExperimentConfig::load(&file).expect_err("unknown key").to_string();
+    assert!(err.contains("horizon"), "{err}");
+    std::fs::write(&file, "[dwa]\nhorizon_s = 99.0\n").expect("write");
+    let err = ExperimentConfig::load(&file).expect_err("out of range").to_string();
+    assert!(err.contains("dwa.horizon_s") && err.contains("between 0.2 and 10"), "{err}");
+    std::fs::write(&file, "[dwa]\nbeams = 360\nmap_layer = true\n").expect("write");
+    let cfg = ExperimentConfig::load(&file).expect("valid");
+    assert_eq!(cfg.dwa, DwaConfig { beams: 360, map_layer: true, ..DwaConfig::default() });
+}
