@@ -9,7 +9,8 @@
 //! 3. **simulate** each for `horizon_s` at constant `(v, w)` with the robot's exact arc
 //!    kinematics, and drop those whose disc would come within `inflation` of a remembered
 //!    point;
-//! 4. **score** the rest (lower is better): progress toward the target, heading at the end,
+//! 4. **score** the rest (lower is better): progress toward the target along a local
+//!    wavefront that goes around sensed points (DWB's GoalDist), heading at the end,
 //!    distance from the global path, clearance and speed, and drive the best;
 //! 5. **recover**: when the robot has stayed within `stuck_distance` of one point for
 //!    `stuck_window_s`, rotate in place toward the more open side, then drive for clearance
@@ -30,7 +31,8 @@
 //! Everything is deterministic: no random numbers, and remembered points live in an ordered
 //! map, so the same inputs give the same commands.
 
-use std::collections::BTreeMap;
+use std::cmp::Reverse;
+use std::collections::{BTreeMap, BinaryHeap};
 
 use serde::{Deserialize, Serialize};
 
@@ -53,6 +55,16 @@ const MAX_MEMORY_POINTS: usize = 200_000;
 /// Slack on the admissibility test of a robot that is already closer than the inflation to a
 /// point: a trajectory may not bring it closer than now by more than this, metres.
 const NO_CLOSER_SLACK: Real = 1e-6;
+/// Cell of the local goal-distance field, metres: a tenth of the robot's diameter-scale gaps.
+const FIELD_CELL: Real = 0.1;
+/// Extra half-width of the field's square beyond the carrot's distance, metres: room to go
+/// around an obstacle between the robot and the carrot.
+const FIELD_MARGIN: Real = 1.5;
+/// Cost factor of crossing a cell within the inflated radius of a sensed point: high enough
+/// that the field goes around what was seen, finite so a carrot inside it still has a field.
+const BLOCKED_CELL_FACTOR: Real = 20.0;
+/// Scale of field distances when stored as integers for the priority queue (micrometres).
+const FIELD_FIXED_POINT: Real = 1e6;
 
 /// `[dwa]`: the Dynamic Window Approach's sensing, window, simulation, scoring and recovery.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -95,8 +107,9 @@ pub struct DwaConfig {
     /// Beyond the inflation, clearance up to this much more still costs (linearly less),
     /// metres (default 0.3). Range 0.001 to 10.
     pub clearance_range: Real,
-    /// Weight of progress toward the target: the change of distance at the trajectory's
-    /// closest approach, per `v_max * horizon_s` (default 1). Range 0 to 1,000.
+    /// Weight of progress toward the target: the change of the goal field's distance (a
+    /// wavefront around sensed points on a 0.1 m grid) at the trajectory's closest approach,
+    /// per `v_max * horizon_s` (default 1). Range 0 to 1,000.
     pub goal_weight: Real,
     /// Weight of the angle between the end heading and the target's direction, per pi
     /// (default 0.3, Fox et al.'s heading term). Range 0 to 1,000.
@@ -330,6 +343,84 @@ impl Route {
     }
 }
 
+/// Distances to the carrot over a square grid around the robot that go around sensed points,
+/// as DWB's GoalDist critic reads a wavefront on the local costmap: straight-line progress
+/// toward a carrot behind an obstacle is a local minimum; this field's is not.
+#[derive(Debug, Clone)]
+struct GoalField {
+    origin: Point,
+    n: usize,
+    dist: Vec<Real>,
+}
+
+impl GoalField {
+    fn new(here: &Point, target: &Point, points: &[Point], clearance: Real) -> Self {
+        let half = (target - here).norm() + FIELD_MARGIN;
+        let n = ((2.0 * half / FIELD_CELL).ceil() as usize).max(2);
+        let origin = Point::new(here.x - half, here.y - half);
+        let mut blocked = vec![false; n * n];
+        let reach = (clearance / FIELD_CELL).ceil() as i64;
+        let c2 = clearance * clearance;
+        for p in points {
+            let (ci, cj) = (((p.x - origin.x) / FIELD_CELL) as i64, ((p.y - origin.y) / FIELD_CELL) as i64);
+            for j in cj - reach..=cj + reach {
+                for i in ci - reach..=ci + reach {
+                    if i < 0 || j < 0 || i >= n as i64 || j >= n as i64 {
+                        continue;
+                    }
+                    let centre = Point::new(
+                        origin.x + (i as Real + 0.5) * FIELD_CELL,
+                        origin.y + (j as Real + 0.5) * FIELD_CELL,
+                    );
+                    if (centre - p).norm_squared() <= c2 {
+                        blocked[j as usize * n + i as usize] = true;
+                    }
+                }
+            }
+        }
+        let mut field = Self { origin, n, dist: vec![Real::INFINITY; n * n] };
+        let (ti, tj) = field.cell(target);
+        let mut heap = BinaryHeap::new();
+        let start = tj * n + ti;
+        field.dist[start] = 0.0;
+        heap.push(Reverse((0u64, start)));
+        let diag = std::f64::consts::SQRT_2 * FIELD_CELL;
+        while let Some(Reverse((d, k))) = heap.pop() {
+            let d = d as Real / FIELD_FIXED_POINT;
+            if d > field.dist[k] {
+                continue;
+            }
+            let (i, j) = ((k % n) as i64, (k / n) as i64);
+            for (di, dj) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
+                let (a, b) = (i + di, j + dj);
+                if a < 0 || b < 0 || a >= n as i64 || b >= n as i64 {
+                    continue;
+                }
+                let m = b as usize * n + a as usize;
+                let step = if di != 0 && dj != 0 { diag } else { FIELD_CELL };
+                let factor = if blocked[m] { BLOCKED_CELL_FACTOR } else { 1.0 };
+                let nd = d + step * factor;
+                if nd < field.dist[m] {
+                    field.dist[m] = nd;
+                    heap.push(Reverse(((nd * FIELD_FIXED_POINT) as u64, m)));
+                }
+            }
+        }
+        field
+    }
+
+    fn cell(&self, p: &Point) -> (usize, usize) {
+        let f = |v: Real| ((v / FIELD_CELL).floor().max(0.0) as usize).min(self.n - 1);
+        (f(p.x - self.origin.x), f(p.y - self.origin.y))
+    }
+
+    /// Field distance at `p` (the nearest cell's; the square's edge outside it).
+    fn at(&self, p: &Point) -> Real {
+        let (i, j) = self.cell(p);
+        self.dist[j * self.n + i]
+    }
+}
+
 /// One remembered lidar hit.
 #[derive(Debug, Clone, Copy)]
 struct Hit {
@@ -364,6 +455,8 @@ pub struct Dwa {
     recovery: Option<Recovery>,
     /// Scratch: this step's obstacle points near the robot.
     local: Vec<Point>,
+    /// Scratch: remembered points within the goal field's square.
+    wide: Vec<Point>,
     /// Scratch: this step's scan when DWA casts its own.
     ranges: Vec<Real>,
     /// Recoveries started so far.
@@ -385,6 +478,7 @@ impl Dwa {
             memory: BTreeMap::new(),
             recovery: None,
             local: Vec::new(),
+            wide: Vec::new(),
             escapes: 0,
         }
     }
@@ -428,6 +522,7 @@ impl Dwa {
         self.remember(&pose, sensed.ranges, sensed.time_s);
         let reach = self.reach();
         self.gather(&here, reach, sensed.known);
+        self.gather_wide(&here, sensed.target);
         let target = match &mut self.route {
             Some(route) => {
                 let window = 2.0 * self.cfg.lookahead;
@@ -474,6 +569,23 @@ impl Dwa {
             times.sort_by(Real::total_cmp);
             let cut = times[self.memory.len() - MAX_MEMORY_POINTS];
             self.memory.retain(|_, h| h.time_s >= cut);
+        }
+    }
+
+    /// Fills `wide` with the remembered points near enough to shape the goal field.
+    fn gather_wide(&mut self, here: &Point, target: Point) {
+        let target = match &self.route {
+            Some(route) => route.at(route.s + self.cfg.lookahead),
+            None => target,
+        };
+        let half = (target - here).norm() + FIELD_MARGIN;
+        self.wide.clear();
+        self.wide.extend(
+            self.memory.values().map(|h| h.at).filter(|p| (p.x - here.x).abs() <= half && (p.y - here.y).abs() <= half),
+        );
+        // The static layer's hits are local; they shape the field near the robot.
+        if self.cfg.map_layer {
+            self.wide.extend(self.local.iter().copied());
         }
     }
 
@@ -558,7 +670,8 @@ impl Dwa {
         let limit2 = limit * limit;
         let far2 = (radius + cfg.inflation + cfg.clearance_range).powi(2);
         let scale = (rc.v_max * cfg.horizon_s).max(CONTACT_TOLERANCE);
-        let d_now = (target - here).norm();
+        let field = GoalField::new(&here, target, &self.wide, radius + cfg.inflation);
+        let d_now = field.at(&here);
         let route_scored = self.route.is_some() && cfg.path_weight > 0.0 && !escaping;
         let mut best: Option<(Real, Real, Real)> = None;
         for i in 0..cfg.v_samples {
@@ -582,7 +695,7 @@ impl Dwa {
                         ok = false;
                         break;
                     }
-                    closest = closest.min((target - p).norm());
+                    closest = closest.min(field.at(&p));
                 }
                 if !ok {
                     continue;
