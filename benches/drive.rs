@@ -37,8 +37,9 @@ fn bench_dwa(c: &mut Criterion) {
         let mut env = prm_ddpg::train::make_env(&cfg, Arc::new(map.world.clone())).expect("env");
         let mut dwa = Dwa::new(&dwa_cfg, &robot, &cfg.lidar).with_route(&route);
         let nav = NavConfig { time_limit_s: WARM_UP_S, ..NavConfig::default() };
-        let out = drive_waypoints_with(&mut env, &map.world, &[goal], Pose::new(start.x, start.y, heading), &nav, &mut dwa)
-            .expect("drive");
+        let out =
+            drive_waypoints_with(&mut env, &map.world, &[goal], Pose::new(start.x, start.y, heading), &nav, &mut dwa)
+                .expect("drive");
         let pose = *out.drive.trajectory.last().expect("poses");
         let ranges = dwa.lidar().scan(&map.world, &pose);
         let sensed = Sensed {

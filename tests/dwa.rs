@@ -108,8 +108,8 @@ fn an_unmapped_box_on_the_way_is_steered_around_or_stopped_at() {
 #[test]
 fn the_map_layer_and_a_dense_lidar_see_what_seven_beams_miss() {
     // A thin post just off the straight line, beside the robot's path: both options work.
-    let known = World::new("post", 10.0, 10.0, vec![Obstacle::Circle { center: [5.0, 5.3], radius: 0.15 }])
-        .expect("world");
+    let known =
+        World::new("post", 10.0, 10.0, vec![Obstacle::Circle { center: [5.0, 5.3], radius: 0.15 }]).expect("world");
     let start = Pose::new(1.0, 5.0, 0.0);
     let goal = Point::new(8.0, 5.0);
     let route = shortest(&known, start.position(), goal);
@@ -130,10 +130,8 @@ fn the_same_inputs_give_the_same_trajectory() {
     let map = load_map(FsPath::new("fe")).expect("built-in map");
     let (start, goal) = (map.start.expect("start"), map.goal.expect("goal"));
     let route = shortest(&map.world, start, goal);
-    let actual = map
-        .world
-        .with_extra_obstacles(&[Obstacle::Circle { center: [6.0, 6.0], radius: 0.25 }])
-        .expect("world");
+    let actual =
+        map.world.with_extra_obstacles(&[Obstacle::Circle { center: [6.0, 6.0], radius: 0.25 }]).expect("world");
     let pose = Pose::new(start.x, start.y, 0.3);
     let nav = NavConfig::default();
     let a = drive(&map.world, &actual, pose, &[goal], Some(&route), &DwaConfig::default(), &nav);

@@ -101,8 +101,8 @@ pub struct DwaConfig {
     /// Range 0.01 to 1,000.
     pub acc_w: Real,
     /// A trajectory is dropped when the robot's disc comes closer than this to a sensed point,
-    /// metres (default 0.05: the points are samples of a surface, 3 cm apart along a
-    /// trajectory). Range 0 to 1.
+    /// metres (default 0.02, tuned on validation scenarios: 0.05 and 0.03 left the robot stuck
+    /// before gaps it fits through, without fewer collisions). Range 0 to 1.
     pub inflation: Real,
     /// Beyond the inflation, clearance up to this much more still costs (linearly less),
     /// metres (default 0.3). Range 0.001 to 10.
@@ -157,7 +157,7 @@ impl Default for DwaConfig {
             w_samples: 21,
             acc_v: 1.0,
             acc_w: 3.2,
-            inflation: 0.05,
+            inflation: 0.02,
             clearance_range: 0.3,
             goal_weight: 1.0,
             heading_weight: 0.3,

@@ -22,10 +22,10 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::config::ExperimentConfig;
+use crate::drive::dwa::Dwa;
 use crate::env::ScenarioConfig;
 use crate::error::{Error, Result};
 use crate::geometry::{Point, Real};
-use crate::drive::dwa::Dwa;
 use crate::nav::{drive_waypoints, drive_waypoints_with};
 use crate::planning::{Drive, DriveOutcome, Path, PlanStatus, Planned, PlannerKind, plan_once, pursue, reference_path};
 use crate::rl::Agent;
@@ -69,8 +69,7 @@ pub enum Method {
 impl Method {
     /// All methods, in the order tables list them (the paper's Table I order, then DDPG, then
     /// the classical local planner).
-    pub const ALL: [Method; 6] =
-        [Method::PrmDdpg, Method::Prm, Method::Rrt, Method::Ddpg, Method::PrmDwa, Method::Dwa];
+    pub const ALL: [Method; 6] = [Method::PrmDdpg, Method::Prm, Method::Rrt, Method::Ddpg, Method::PrmDwa, Method::Dwa];
 
     /// Command-line and file name.
     pub fn name(self) -> &'static str {
