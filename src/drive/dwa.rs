@@ -674,6 +674,8 @@ impl Dwa {
         let d_now = field.at(&here);
         let route_scored = self.route.is_some() && cfg.path_weight > 0.0 && !escaping;
         let mut best: Option<(Real, Real, Real)> = None;
+        let mut poses: Vec<Pose> = Vec::with_capacity(steps);
+        let mut near: Vec<Point> = Vec::with_capacity(self.local.len());
         for i in 0..cfg.v_samples {
             let v = v_lo + (v_hi - v_lo) * i as Real / (cfg.v_samples - 1) as Real;
             for j in 0..cfg.w_samples {
@@ -682,10 +684,26 @@ impl Dwa {
                 let mut closest = d_now;
                 let mut end = *pose;
                 let mut ok = true;
-                for k in 1..=steps {
-                    end = integrate(*pose, v, w, k as Real * cfg.sim_step_s);
+                // The trajectory's poses, and the points near enough to its bounding box to
+                // matter: a curved or slow trajectory needs far fewer than the reach circle.
+                poses.clear();
+                poses.extend((1..=steps).map(|k| integrate(*pose, v, w, k as Real * cfg.sim_step_s)));
+                let (mut lo, mut hi) = (here, here);
+                for q in &poses {
+                    lo = Point::new(lo.x.min(q.x), lo.y.min(q.y));
+                    hi = Point::new(hi.x.max(q.x), hi.y.max(q.y));
+                }
+                let far = far2.sqrt();
+                near.clear();
+                near.extend(
+                    self.local
+                        .iter()
+                        .filter(|q| q.x >= lo.x - far && q.x <= hi.x + far && q.y >= lo.y - far && q.y <= hi.y + far),
+                );
+                for &pose_k in &poses {
+                    end = pose_k;
                     let p = end.position();
-                    for q in &self.local {
+                    for q in &near {
                         let d2 = (q - p).norm_squared();
                         if d2 < min_d2 {
                             min_d2 = d2;
