@@ -29,8 +29,8 @@ pub struct EvalArgs {
     /// Goal x,y in metres (default: the map's goal).
     #[arg(long)]
     pub goal: Option<String>,
-    /// Methods, comma-separated: prm-ddpg, prm, rrt, ddpg.
-    #[arg(long, default_value = "prm-ddpg,prm,rrt,ddpg")]
+    /// Methods, comma-separated: prm-ddpg, prm, rrt, ddpg, prm-dwa, dwa.
+    #[arg(long, default_value = "prm-ddpg,prm,rrt,ddpg,prm-dwa,dwa")]
     pub methods: String,
     /// Master seed of the planners, scenarios and unseen obstacles.
     #[arg(long, default_value_t = 0)]
@@ -116,6 +116,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     cfg.nav = settings.nav;
     cfg.drive = settings.drive;
     cfg.pursuit = settings.pursuit;
+    cfg.dwa = settings.dwa;
     if let Err(e) = cfg.validate() {
         // Name the file the offending value came from: the settings file when one was given.
         return Err(match (&args.config, &args.checkpoint) {

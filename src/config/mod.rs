@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::drive::{DriveLimits, NavConfig, PursuitConfig};
+use crate::drive::{DriveLimits, DwaConfig, NavConfig, PursuitConfig};
 use crate::env::{EnvConfig, RewardConfig, ScenarioConfig};
 use crate::error::{Error, FieldError, Result};
 use crate::io::{MAX_CONFIG_FILE_BYTES, parse_toml_str, read_text_limited};
@@ -98,6 +98,9 @@ pub struct ExperimentConfig {
     pub drive: DriveLimits,
     /// Pure pursuit, the controller of the PRM and RRT baselines.
     pub pursuit: PursuitConfig,
+    /// The Dynamic Window Approach, the classical local planner of `eval`'s `prm-dwa` and
+    /// `dwa`.
+    pub dwa: DwaConfig,
 }
 
 impl Validate for ExperimentConfig {
@@ -114,6 +117,7 @@ impl Validate for ExperimentConfig {
         self.nav.validate()?;
         self.drive.validate()?;
         self.pursuit.validate()?;
+        self.dwa.validate()?;
         let obs_dim = crate::env::obs_dim(self.lidar.beams);
         let replay_bytes = replay_bytes(self.agent.buffer_capacity, obs_dim, ACTION_DIM).unwrap_or(u64::MAX);
         if replay_bytes > MAX_REPLAY_BYTES {

@@ -137,11 +137,54 @@ pub fn drive_waypoints<P>(
     start: Pose,
     cfg: &NavConfig,
     limits: &DriveLimits,
-    mut policy: P,
+    policy: P,
 ) -> Result<WaypointDrive>
 where
     P: FnMut(&[f32]) -> Result<[f32; 2]>,
 {
+    let mut controller = PolicyController { obs: vec![0.0f32; env.obs_dim()], policy };
+    drive_waypoints_with(env, known, waypoints, start, cfg, limits, &mut controller)
+}
+
+/// The local controller a waypoint drive asks for each step's action: the learned policy
+/// ([`drive_waypoints`]) or a classical one such as DWA ([`crate::drive::dwa::Dwa`]).
+pub trait LocalController {
+    /// The action in [-1, 1]^2 (mapped to a command by [`NavEnv::action_to_command`]) for
+    /// `env`'s current state; `env.goal()` is the current waypoint, `known` the planners' map.
+    fn act(&mut self, env: &NavEnv, known: &World) -> Result<[f32; 2]>;
+
+    /// Whether the follower turns the robot in place itself while the waypoint is more than
+    /// `drive.turn_in_place_deg` off the heading, instead of asking the controller (default
+    /// true, for the policy; see [`DriveLimits::turn_in_place_deg`]).
+    fn turns_in_place(&self) -> bool {
+        true
+    }
+}
+
+/// A policy (one observation to one action) as a local controller.
+struct PolicyController<P> {
+    obs: Vec<f32>,
+    policy: P,
+}
+
+impl<P: FnMut(&[f32]) -> Result<[f32; 2]>> LocalController for PolicyController<P> {
+    fn act(&mut self, env: &NavEnv, _known: &World) -> Result<[f32; 2]> {
+        env.observe(&mut self.obs);
+        (self.policy)(&self.obs)
+    }
+}
+
+/// [`drive_waypoints`] with any local controller: the same switching, line-of-sight, goal and
+/// time-limit rules, so `prm-ddpg` and `prm-dwa` differ only in what drives between waypoints.
+pub fn drive_waypoints_with<C: LocalController + ?Sized>(
+    env: &mut NavEnv,
+    known: &World,
+    waypoints: &[Point],
+    start: Pose,
+    cfg: &NavConfig,
+    limits: &DriveLimits,
+    controller: &mut C,
+) -> Result<WaypointDrive> {
     let goal = waypoints.last().copied().unwrap_or(start.position());
     let waypoints = if waypoints.is_empty() { std::slice::from_ref(&goal) } else { waypoints };
     let radius = env.robot().radius();
@@ -150,9 +193,9 @@ where
     let route = Route { known, radius, waypoints, cfg };
     let mut k = route.select(0, &start.position(), 0, &mut switches);
     env.reset(start, waypoints[k]);
-    let mut obs = vec![0.0f32; env.obs_dim()];
     let mut turn_steps = 0;
     let start_free = env.world().is_free(&start.position(), radius);
+    let follower_turns = controller.turns_in_place();
     let drive = run_loop(start, goal, start_free, dt, limits, |step, pose| {
         let here = pose.position();
         let next = route.select(k, &here, step, &mut switches);
@@ -162,13 +205,12 @@ where
         }
         let to = waypoints[k] - here;
         let off = wrap_angle(to.y.atan2(to.x) - pose.theta);
-        let action = if limits.turns_in_place(off) {
+        let action = if follower_turns && limits.turns_in_place(off) {
             // Zero speed (the action's -1) and the full turn rate toward the waypoint.
             turn_steps += 1;
             [-1.0, if off > 0.0 { 1.0 } else { -1.0 }]
         } else {
-            env.observe(&mut obs);
-            policy(&obs)?
+            controller.act(env, known)?
         };
         let result = env.step(action);
         Ok(Stepped {

@@ -2,12 +2,14 @@
 //!
 //! - [`pursuit`]: pure pursuit along a planned path (the paper's PRM and RRT baselines);
 //! - [`follower`]: hands a planner's waypoints one at a time to a local controller such as
-//!   the learned policy (PRM-DDPG, paper section III-E).
+//!   the learned policy (PRM-DDPG, paper section III-E) or DWA;
+//! - [`dwa`]: the Dynamic Window Approach, the classical local planner ROS users run.
 //!
 //! Every controller drives under the same [`DriveLimits`] (`[drive]` in the experiment
 //! file) through [`run_loop`], so arrival, collision and time-out mean the same for every
 //! method an evaluation compares.
 
+pub mod dwa;
 pub mod follower;
 pub mod limits;
 pub mod pursuit;
@@ -18,7 +20,10 @@ use crate::planning::Path;
 use crate::sim::geometry::{Point, Real};
 use crate::sim::robot::Pose;
 
-pub use follower::{NavConfig, Switch, SwitchReason, WaypointDrive, drive_waypoints};
+pub use dwa::{Dwa, DwaConfig};
+pub use follower::{
+    LocalController, NavConfig, Switch, SwitchReason, WaypointDrive, drive_waypoints, drive_waypoints_with,
+};
 pub use limits::DriveLimits;
 pub use pursuit::{PursuitConfig, pursue};
 

@@ -23,7 +23,7 @@ use std::sync::Arc;
 use rand::Rng;
 
 use crate::config::ExperimentConfig;
-use crate::drive::{drive_waypoints, pursue};
+use crate::drive::{Dwa, drive_waypoints, drive_waypoints_with, pursue};
 use crate::env::ScenarioConfig;
 use crate::error::{Error, Result};
 use crate::experiment::make_env;
@@ -249,7 +249,7 @@ impl Evaluator {
                     // Scenarios show a case's only run; the query shows one seed, and the
                     // policy alone (which runs only once) beside it.
                     let show =
-                        if scenarios { c == plan.show } else { run == plan.show || r.record.method == Method::Ddpg };
+                        if scenarios { c == plan.show } else { run == plan.show || r.record.method.deterministic() };
                     if show {
                         shown.push(r);
                     }
@@ -269,12 +269,13 @@ impl Evaluator {
         let mut prm: Option<Arc<Planned>> = None;
         let mut out = Vec::with_capacity(plan.methods.len());
         for &method in &plan.methods {
-            if method == Method::Ddpg && run > 0 {
+            if method.deterministic() && run > 0 {
                 continue;
             }
             let planned = match method.planner() {
                 Some(PlannerKind::Prm) if prm.is_some() => prm.clone(),
                 Some(kind) => {
+                    // The reference draws nothing; its stream name does not matter.
                     let stream = if kind == PlannerKind::Prm { "eval-prm" } else { "eval-rrt" };
                     let mut rng = rng::stream(plan.seed, stream, seed_index);
                     let p = Arc::new(self.plan(kind, known, case, &mut rng)?);
@@ -316,6 +317,7 @@ impl Evaluator {
             waypoints: path.as_ref().map(|p| p.points.len()),
             switches: None,
             turn_steps: None,
+            escapes: None,
             planning_time_s: planned.as_ref().map(|p| p.total_time_s()),
         };
         if method.planner().is_some() && path.is_none() {
@@ -325,6 +327,23 @@ impl Evaluator {
             (Method::Prm | Method::Rrt, _) => {
                 let path = path.as_ref().map(|p| p.points.clone()).unwrap_or_default();
                 pursue(actual, &self.robot, &Path::new(path), case.start, &self.cfg.pursuit, limits)
+            }
+            (Method::PrmDwa | Method::Dwa, _) => {
+                let mut env = make_env(&self.cfg, actual.clone())?;
+                let dwa = Dwa::new(&self.cfg.dwa, &self.robot, &self.cfg.lidar);
+                let path = path.as_ref().map(|p| p.points.clone()).unwrap_or_default();
+                // prm-dwa aims at the follower's waypoints; dwa at a carrot on its route, the
+                // shortest path on the known map, with the goal as the only waypoint.
+                let (mut dwa, waypoints) = match method {
+                    Method::PrmDwa => (dwa, path),
+                    _ => (dwa.with_route(&path), vec![case.goal]),
+                };
+                let wd = drive_waypoints_with(&mut env, known, &waypoints, case.start, nav, limits, &mut dwa)?;
+                if method == Method::PrmDwa {
+                    record.switches = Some(wd.switches.len());
+                }
+                record.escapes = Some(dwa.escapes());
+                wd.drive
             }
             (Method::PrmDdpg | Method::Ddpg, Some(agent)) => {
                 let waypoints = match method {

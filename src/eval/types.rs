@@ -28,11 +28,19 @@ pub enum Method {
     /// The policy alone, given the final goal.
     #[serde(rename = "ddpg")]
     Ddpg,
+    /// PRM waypoints driven by the Dynamic Window Approach, with the follower's rules of
+    /// PRM-DDPG ([`crate::drive::dwa`]).
+    #[serde(rename = "prm-dwa")]
+    PrmDwa,
+    /// The Dynamic Window Approach following the exact shortest path on the known map.
+    #[serde(rename = "dwa")]
+    Dwa,
 }
 
 impl Method {
-    /// All methods, in the order tables list them (the paper's Table I order, then DDPG).
-    pub const ALL: [Method; 4] = [Method::PrmDdpg, Method::Prm, Method::Rrt, Method::Ddpg];
+    /// All methods, in the order tables list them (the paper's Table I order, then DDPG, then
+    /// the classical local planner).
+    pub const ALL: [Method; 6] = [Method::PrmDdpg, Method::Prm, Method::Rrt, Method::Ddpg, Method::PrmDwa, Method::Dwa];
 
     /// Command-line and file name.
     pub fn name(self) -> &'static str {
@@ -41,6 +49,8 @@ impl Method {
             Method::Prm => "prm",
             Method::Rrt => "rrt",
             Method::Ddpg => "ddpg",
+            Method::PrmDwa => "prm-dwa",
+            Method::Dwa => "dwa",
         }
     }
 
@@ -51,6 +61,8 @@ impl Method {
             Method::Prm => "PRM",
             Method::Rrt => "RRT",
             Method::Ddpg => "DDPG",
+            Method::PrmDwa => "PRM-DWA",
+            Method::Dwa => "DWA",
         }
     }
 
@@ -62,10 +74,17 @@ impl Method {
     /// The global planner the method starts with, if any.
     pub fn planner(self) -> Option<PlannerKind> {
         match self {
-            Method::PrmDdpg | Method::Prm => Some(PlannerKind::Prm),
+            Method::PrmDdpg | Method::Prm | Method::PrmDwa => Some(PlannerKind::Prm),
             Method::Rrt => Some(PlannerKind::Rrt),
+            Method::Dwa => Some(PlannerKind::Reference),
             Method::Ddpg => None,
         }
+    }
+
+    /// Whether the method draws nothing at random, so the query runs it once, not once per
+    /// planner seed.
+    pub fn deterministic(self) -> bool {
+        matches!(self, Method::Ddpg | Method::Dwa)
     }
 
     /// Parses a comma-separated list (`prm,rrt,prm-ddpg,ddpg`), keeping table order and
@@ -169,6 +188,9 @@ pub struct RunRecord {
     pub switches: Option<usize>,
     /// Steps the follower turned in place instead of asking the policy (`nav.turn_in_place_deg`).
     pub turn_steps: Option<usize>,
+    /// Stuck recoveries DWA started (`dwa.stuck_window_s`), for the DWA methods.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub escapes: Option<usize>,
     /// Planner wall-clock time, seconds (roadmap build included). Not part of the
     /// deterministic report: written to `timing.json`.
     #[serde(skip)]
