@@ -73,3 +73,30 @@ fn replay_memory_is_bounded() {
     let e = load_text("[lidar]\nbeams = 1024\n[agent]\nbuffer_capacity = 2000000\n");
     assert!(e.contains("agent.buffer_capacity") && e.contains("GiB"), "{e}");
 }
+
+/// The drive limits moved to `[drive]` and pure pursuit to `[pursuit]`: a file written before
+/// still loads, to the same settings, with a warning per old key; the shipped configs use the
+/// new names and load without one; a shipped checkpoint's stored config (old names) loads.
+#[test]
+fn old_key_names_are_read_with_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let old = dir.path().join("old.toml");
+    std::fs::write(
+        &old,
+        "[planner.pursuit]\nlookahead = 0.7\ngoal_tolerance = 0.3\ntime_limit_s = 90.0\n[nav]\ntime_limit_s = 60.0\n",
+    )
+    .unwrap();
+    let (cfg, warnings) = ExperimentConfig::load_with_warnings(&old).unwrap();
+    assert_eq!((cfg.pursuit.lookahead, cfg.drive.goal_tolerance, cfg.drive.time_limit_s), (0.7, 0.3, 60.0));
+    assert!(warnings.iter().all(|w| w.contains("old.toml")), "{warnings:?}");
+    assert!(warnings.iter().any(|w| w.contains("`planner.pursuit.time_limit_s` = 90.0 is ignored")), "{warnings:?}");
+    assert_eq!(warnings.len(), 4, "{warnings:?}");
+    for file in ["configs/ddpg.toml", "configs/ddpg-euclidean.toml"] {
+        let (_, warnings) = ExperimentConfig::load_with_warnings(Path::new(file)).unwrap();
+        assert!(warnings.is_empty(), "{file}: {warnings:?}");
+    }
+    let stored = std::fs::read_to_string("checkpoints/ddpg-fe/config.toml").unwrap();
+    assert!(stored.contains("[planner.pursuit]"));
+    let (cfg, _) = ExperimentConfig::parse(&stored, Path::new("checkpoints/ddpg-fe/config.toml")).unwrap();
+    assert_eq!((cfg.drive.time_limit_s, cfg.drive.goal_tolerance), (300.0, 0.2));
+}
