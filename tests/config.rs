@@ -100,3 +100,15 @@ fn old_key_names_are_read_with_a_warning() {
     let (cfg, _) = ExperimentConfig::parse(&stored, Path::new("checkpoints/ddpg-fe/config.toml")).unwrap();
     assert_eq!((cfg.drive.time_limit_s, cfg.drive.goal_tolerance), (300.0, 0.2));
 }
+
+/// Regression: networks of 4,096 units with a batch of 65,536 passed every check and grew past
+/// 7 GB; the update's memory is now estimated and refused with the keys to lower. The defaults
+/// and the largest batch at the paper's widths stay allowed.
+#[test]
+fn an_update_too_large_for_memory_is_refused_with_its_estimate() {
+    let e = load_text(
+        "[agent]\nactor_hidden = [4096, 4096]\ncritic_hidden = [4096, 4096]\nbatch_size = 65536\n[train]\nlearning_starts = 65536\n",
+    );
+    assert!(e.contains("agent.batch_size") && e.contains("GiB (an estimate)"), "{e}");
+    assert_eq!(load_text("[agent]\nbatch_size = 4096\n[train]\nlearning_starts = 4096\n"), "");
+}

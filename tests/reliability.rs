@@ -218,3 +218,29 @@ fn a_map_that_cannot_supply_scenarios_is_refused_up_front_and_resume_takes_easie
 fn a_device_as_checkpoint_is_named_for_what_it_is() {
     common::fails_with(&["eval", "--checkpoint", "/dev/null", "--map", "fe"], &["/dev/null", "not a regular file"]);
 }
+
+/// Regression: `eval --runs 10000 --trajectories` peaked at 4.6 GB and wrote a 2.4 GB file.
+/// The worst case is now estimated and refused before the work; without `--trajectories` only
+/// the shown runs' poses are kept.
+#[test]
+fn an_evaluation_that_would_hold_too_many_poses_is_refused_up_front() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("eval");
+    let t = Instant::now();
+    common::fails_with(
+        &[
+            "eval",
+            "--map",
+            "fe",
+            "--methods",
+            "prm,rrt,dwa,prm-dwa",
+            "--scenarios",
+            "10000",
+            "--trajectories",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &["--trajectories would hold up to", "GiB", "drive.time_limit_s"],
+    );
+    assert!(t.elapsed() < Duration::from_secs(10), "refused only after {:?}", t.elapsed());
+}

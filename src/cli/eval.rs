@@ -137,7 +137,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     }
     let runs = args.runs.unwrap_or(DEFAULT_RUNS);
     let plan = EvalPlan { methods, seed: args.seed, runs, unseen: args.unseen, show: args.show };
-    let evaluator = Evaluator::new(cfg, agent);
+    let evaluator = Evaluator::new(cfg, agent).keep_trajectories(args.trajectories);
     let eval = match args.scenarios {
         Some(n) => {
             let min_distance = args.min_distance.unwrap_or(DEFAULT_MIN_DISTANCE);

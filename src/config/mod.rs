@@ -17,7 +17,7 @@ use crate::env::{EnvConfig, RewardConfig, ScenarioConfig};
 use crate::error::{Error, FieldError, Result};
 use crate::io::{MAX_CONFIG_FILE_BYTES, parse_toml_str, read_text_limited};
 use crate::planning::PlannerConfig;
-use crate::rl::config::AgentConfig;
+use crate::rl::config::{AgentConfig, MAX_UPDATE_BYTES};
 use crate::rl::replay::{MAX_REPLAY_BYTES, replay_bytes};
 use crate::sim::lidar::LidarConfig;
 use crate::sim::robot::{ACTION_DIM, RobotConfig};
@@ -129,6 +129,21 @@ impl Validate for ExperimentConfig {
                     self.lidar.beams,
                     replay_bytes as f64 / (1u64 << 30) as f64,
                     MAX_REPLAY_BYTES >> 30
+                ),
+            ));
+        }
+        let update = self.agent.update_bytes_estimate(obs_dim);
+        if update > MAX_UPDATE_BYTES {
+            return Err(FieldError::new(
+                "agent.batch_size",
+                self.agent.batch_size,
+                format!(
+                    "with these hidden widths (actor {:?}, critic {:?}) an update would take about {:.1} GiB (an \
+                     estimate), more than the {} GiB allowed: lower agent.batch_size or the hidden widths",
+                    self.agent.actor_hidden,
+                    self.agent.critic_hidden,
+                    update as f64 / (1u64 << 30) as f64,
+                    MAX_UPDATE_BYTES >> 30
                 ),
             ));
         }

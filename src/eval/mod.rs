@@ -57,11 +57,17 @@ struct Slot<'a> {
     run: usize,
 }
 
+/// Most bytes of poses an evaluation that keeps every trajectory may hold (2 GiB), checked
+/// before it runs against the worst case: every run driving to the time limit.
+pub const MAX_TRAJECTORY_BYTES: u64 = 2 << 30;
+
 /// Runs methods on cases of one map with one policy.
 pub struct Evaluator {
     cfg: ExperimentConfig,
     agent: Option<Agent>,
     robot: DiffDrive,
+    /// Keep every run's poses in [`Evaluation::trajectories`] (for `trajectories.json`).
+    keep_trajectories: bool,
 }
 
 impl Evaluator {
@@ -69,7 +75,14 @@ impl Evaluator {
     /// `agent` where a method needs the policy.
     pub fn new(cfg: ExperimentConfig, agent: Option<Agent>) -> Self {
         let robot = DiffDrive::new(cfg.robot.clone());
-        Self { cfg, agent, robot }
+        Self { cfg, agent, robot, keep_trajectories: true }
+    }
+
+    /// Whether to keep every run's poses (default true). Without them an evaluation holds only
+    /// the shown runs' poses, so memory no longer grows with runs times steps.
+    pub fn keep_trajectories(mut self, keep: bool) -> Self {
+        self.keep_trajectories = keep;
+        self
     }
 
     /// The experiment settings in use.
@@ -152,6 +165,23 @@ impl Evaluator {
                 "--show {}: there are {count} {what}, numbered from 0: pass a smaller one",
                 plan.show
             )));
+        }
+        if self.keep_trajectories {
+            let cases = scenarios.unwrap_or(1) as u64;
+            let runs = cases * plan.runs as u64 * plan.methods.len() as u64;
+            let poses = runs * (self.cfg.drive.max_steps(self.cfg.robot.dt) as u64 + 1);
+            let bytes = poses.saturating_mul(std::mem::size_of::<Pose>() as u64);
+            if bytes > MAX_TRAJECTORY_BYTES {
+                return Err(Error::Usage(format!(
+                    "--trajectories would hold up to {:.1} GiB of poses ({runs} runs of up to {} steps each, \
+                     drive.time_limit_s = {} s), more than the {} GiB allowed: lower --scenarios or --runs, \
+                     lower drive.time_limit_s, or leave out --trajectories",
+                    bytes as f64 / (1u64 << 30) as f64,
+                    self.cfg.drive.max_steps(self.cfg.robot.dt),
+                    self.cfg.drive.time_limit_s,
+                    MAX_TRAJECTORY_BYTES >> 30
+                )));
+            }
         }
         if plan.methods.is_empty() {
             return Err(Error::Usage(format!("no methods to evaluate: name some of {}", Method::names())));
@@ -240,12 +270,14 @@ impl Evaluator {
                 let slot = Slot { known: &known, actual: &actual, case, c, run };
                 for r in self.run_case(slot, seed_index as u64, plan)? {
                     records.push(r.record.clone());
-                    trajectories.push(Trajectory {
-                        method: r.record.method,
-                        case: c,
-                        run,
-                        poses: r.trajectory.clone(),
-                    });
+                    if self.keep_trajectories {
+                        trajectories.push(Trajectory {
+                            method: r.record.method,
+                            case: c,
+                            run,
+                            poses: r.trajectory.clone(),
+                        });
+                    }
                     // Scenarios show a case's only run; the query shows one seed, and the
                     // policy alone (which runs only once) beside it.
                     let show =

@@ -264,7 +264,8 @@ pub struct Evaluation {
     pub shown: Vec<Run>,
     /// Index of the case they ran on.
     pub shown_case: usize,
-    /// Every run's trajectory, in the order of `report.records`.
+    /// Every run's trajectory, in the order of `report.records` (empty unless the evaluator
+    /// keeps them, [`crate::eval::Evaluator::keep_trajectories`]).
     pub trajectories: Vec<Trajectory>,
     /// The map the planners used.
     pub known: Arc<World>,

@@ -219,6 +219,38 @@ impl Default for AgentConfig {
     }
 }
 
+/// Most memory a DDPG update may be estimated to take (8 GiB, beside the replay buffer's own
+/// limit): networks, gradients, Adam moments and targets, and the activations of one batch.
+pub const MAX_UPDATE_BYTES: u64 = 8 << 30;
+
+/// Copies of each trained network an update holds: the weights, their gradients and Adam's
+/// two moments.
+const TRAINED_COPIES: u64 = 4;
+
+/// Batch-sized activation buffers per layer width in one update: forward outputs, their
+/// gradients and the copies Burn's ops allocate (a rough factor; the estimate is an order of
+/// magnitude, meant to refuse configs tens of times too large, not to budget exactly).
+const ACTIVATION_COPIES: u64 = 3;
+
+impl AgentConfig {
+    /// Estimated bytes of one update for observations of `obs_dim` values: parameters (the
+    /// trained networks with gradients and Adam moments, plus the targets) and the batch's
+    /// activations through the actor and the critics, forward and backward.
+    pub fn update_bytes_estimate(&self, obs_dim: usize) -> u64 {
+        let (o, a) = (obs_dim as u64, crate::sim::robot::ACTION_DIM as u64);
+        let [a0, a1] = self.actor_hidden.map(|h| h as u64);
+        let [c0, c1] = self.critic_hidden.map(|h| h as u64);
+        let actor_params = o * a0 + a0 + a0 * a1 + a1 + a1 * a + a;
+        let critic_params = o * c0 + c0 + c0 * c1 + c1 + a * c1 + c1 + c1 + 1;
+        let critics = self.n_critics as u64;
+        let params = (actor_params + critics * critic_params) * (TRAINED_COPIES + 1);
+        // The actor runs on the batch and on its next states; each critic on both as well.
+        let widths = 2 * (o + a0 + a1 + a) + 2 * critics * (o + a + c0 + 2 * c1 + 1);
+        let activations = self.batch_size as u64 * widths * ACTIVATION_COPIES;
+        4u64.saturating_mul(params.saturating_add(activations))
+    }
+}
+
 impl Validate for AgentConfig {
     fn validate(&self) -> Result<(), FieldError> {
         for (i, &h) in self.actor_hidden.iter().enumerate() {
