@@ -244,3 +244,16 @@ fn an_evaluation_that_would_hold_too_many_poses_is_refused_up_front() {
     );
     assert!(t.elapsed() < Duration::from_secs(10), "refused only after {:?}", t.elapsed());
 }
+
+/// Regression: `eval --out EXISTING_FILE` failed only after the whole evaluation.
+#[test]
+fn eval_refuses_an_output_that_is_a_file_before_it_evaluates() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = common::write(dir.path(), "taken", "not a directory");
+    let t = Instant::now();
+    common::fails_with(
+        &["eval", "--map", "fe", "--methods", "prm,rrt", "--scenarios", "200", "--out", &file],
+        &["--out", "is not a directory"],
+    );
+    assert!(t.elapsed() < Duration::from_secs(5), "refused only after {:?}", t.elapsed());
+}

@@ -142,9 +142,17 @@ impl Evaluator {
                 )));
             }
             // The sampler keeps both ends free; a pair no path joins is drawn again.
-            let s = sampler
-                .sample(&known, self.radius(), &mut rng)
-                .map_err(|e| Error::Usage(format!("{e} (for eval: lower --min-distance, now {min_distance} m)")))?;
+            let s = sampler.sample(&known, self.radius(), &mut rng).map_err(|e| {
+                // Suggest a shorter distance only where one would fit: if not even pairs at any
+                // distance fit, the map or the clearances are the limit.
+                let nearer = ScenarioConfig { min_distance: 0.0, ..sampler.clone() };
+                let mut probe = rng::stream(plan.seed, "eval-scenarios-probe", 0);
+                if min_distance > 0.0 && nearer.sample(&known, self.radius(), &mut probe).is_ok() {
+                    Error::Usage(format!("{e} (for eval: lower --min-distance, now {min_distance} m)"))
+                } else {
+                    e
+                }
+            })?;
             let Ok(route) = self.shortest(&known, s.start.position(), s.goal) else { continue };
             cases.push(self.make_case(&known, route, Some(s.start.theta), plan, cases.len())?);
         }

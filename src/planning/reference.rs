@@ -45,6 +45,9 @@ use super::plan::{Plan, PlanStatus, check_query};
 
 /// Largest visibility graph accepted, vertices; the candidate pairs grow with its square.
 pub const MAX_VERTICES: usize = 20_000;
+
+/// Fewest sides `planner.reference.sides` accepts.
+pub const MIN_SIDES: usize = 32;
 /// Relative tolerance of the bitangent side test: vertices this close to the line (relative to
 /// the lengths involved) count as on it, so edges along a polygon side are kept.
 const SIDE_TOLERANCE: Real = 1e-9;
@@ -66,7 +69,7 @@ impl Default for ReferenceConfig {
 
 impl Validate for ReferenceConfig {
     fn validate(&self) -> Result<(), FieldError> {
-        validate::count_in_range("planner.reference.sides", self.sides, 32, 4096)?;
+        validate::count_in_range("planner.reference.sides", self.sides, MIN_SIDES, 4096)?;
         if !self.sides.is_multiple_of(4) {
             return Err(FieldError::new(
                 "planner.reference.sides",
@@ -241,8 +244,16 @@ pub fn reference_path_outlines(
             }
         }
         if vertices.len() > MAX_VERTICES {
+            // Fewer sides helps only while the obstacles alone leave room for them.
+            let hint = if world.obstacles().len() * MIN_SIDES / 2 > MAX_VERTICES {
+                "too many obstacles for this method even at the fewest sides: use a map with fewer, larger \
+                 obstacles (for an occupancy map, a coarser resolution merges cells)"
+                    .to_string()
+            } else {
+                format!("lower planner.reference.sides (now {}, at least {MIN_SIDES})", config.sides)
+            };
             return Err(Error::Usage(format!(
-                "the reference path's visibility graph would exceed {MAX_VERTICES} vertices on this map ({} obstacles): lower planner.reference.sides",
+                "the reference path's visibility graph would exceed {MAX_VERTICES} vertices on this map ({} obstacles): {hint}",
                 world.obstacles().len()
             )));
         }
@@ -269,6 +280,22 @@ pub fn reference_path_outlines(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Regression: on a map of many obstacles the message said to lower
+    /// planner.reference.sides, which cannot help when the obstacles alone are too many.
+    #[test]
+    fn too_many_obstacles_are_not_answered_with_fewer_sides() {
+        let circles = (0..2500)
+            .map(|k| Obstacle::Circle {
+                center: [1.0 + (k % 50) as Real * 1.0, 1.0 + (k / 50) as Real * 1.0],
+                radius: 0.1,
+            })
+            .collect();
+        let world = World::new("dense", 52.0, 52.0, circles).unwrap();
+        let (a, b) = (Point::new(0.5, 0.5), Point::new(51.5, 51.5));
+        let e = reference_path_outlines(&world, 0.2, &a, &b, &ReferenceConfig::default()).unwrap_err().to_string();
+        assert!(e.contains("too many obstacles") && !e.contains("lower planner.reference.sides"), "{e}");
+    }
 
     #[test]
     fn grown_rectangle_is_a_rounded_rectangle() {
