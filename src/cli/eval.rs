@@ -8,7 +8,10 @@ use clap::Args;
 
 use crate::config::ExperimentConfig;
 use crate::error::{Error, Result};
-use crate::eval::{EvalPlan, Evaluator, Method, Outputs, write_outputs};
+use crate::eval::{
+    EvalPlan, Evaluator, Method, Outputs, SuiteOptions, run_suite as run_suite_on, suite_maps, write_outputs,
+    write_suite,
+};
 use crate::experiment::{load_policy_at, resolve_policy};
 use crate::sim::maps::load_map;
 use crate::validate::Validate;
@@ -20,9 +23,25 @@ pub struct EvalArgs {
     /// checkpoints/ddpg-fe, or a policy file. Needed for prm-ddpg and ddpg.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
-    /// Map file (.toml or ROS .yaml) or built-in name (fe, se).
-    #[arg(long)]
-    pub map: String,
+    /// Map file (.toml, ROS .yaml, Gazebo .world) or built-in name (fe, se).
+    #[arg(long, required_unless_present = "suite")]
+    pub map: Option<String>,
+    /// Run every map of a folder (files ending .toml, .yaml, .world, by name) or of a list
+    /// file (one path a line, relative to the list file, `#` comments) and write one table.
+    #[arg(long, conflicts_with_all = ["map", "start", "goal", "show"])]
+    pub suite: Option<PathBuf>,
+    /// Threads for --suite, one map at a time each (default: the number of cores). The
+    /// results do not depend on it.
+    #[arg(long, requires = "suite")]
+    pub jobs: Option<usize>,
+    /// BARN's protocol for every map of --suite (BARN worlds): BARN's start (facing +y) and
+    /// goal, success within 1 m, a 100 s limit, and the benchmark's metric per run.
+    #[arg(long, requires = "suite", conflicts_with = "scenarios")]
+    pub barn: bool,
+    /// Robot radius for --suite, metres (BARN's Jackal: 0.3336). A policy keeps the radius
+    /// it was trained at in its observation; the table says when the two differ.
+    #[arg(long, requires = "suite")]
+    pub radius: Option<f64>,
     /// Start x,y in metres (default: the map's start).
     #[arg(long)]
     pub start: Option<String>,
@@ -72,6 +91,58 @@ const DEFAULT_RUNS: usize = 10;
 /// Smallest start-goal distance of `--scenarios` unless `--min-distance` says otherwise, metres.
 const DEFAULT_MIN_DISTANCE: f64 = 5.0;
 
+/// Range of `--radius`, metres (the robot config's own range).
+const MIN_RADIUS: f64 = 1e-3;
+const MAX_RADIUS: f64 = 10.0;
+
+/// `eval --suite`: every map of the suite, one table, files first, then the table.
+fn run_suite(
+    args: &EvalArgs,
+    suite: &std::path::Path,
+    methods: Vec<Method>,
+    cfg: ExperimentConfig,
+    agent: Option<crate::rl::Agent>,
+    policy_radius: Option<f64>,
+    policy_line: Option<String>,
+) -> Result<()> {
+    use std::io::IsTerminal;
+    let maps = suite_maps(suite)?;
+    let name = suite.file_name().map_or_else(|| "suite".to_string(), |n| n.to_string_lossy().into_owned());
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("eval").join(format!("suite-{}", slug(&name))));
+    if out.exists() && !out.is_dir() {
+        return Err(Error::Usage(format!(
+            "--out {}: exists and is not a directory: pass a directory for the suite's tables",
+            out.display()
+        )));
+    }
+    let jobs = match args.jobs {
+        Some(0) => return Err(Error::Usage("--jobs 0: pass at least 1 thread".to_string())),
+        Some(n) => n,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    let plan =
+        EvalPlan { methods, seed: args.seed, runs: args.runs.unwrap_or(DEFAULT_RUNS), unseen: args.unseen, show: 0 };
+    let opts = SuiteOptions {
+        scenarios: args.scenarios,
+        min_distance: args.min_distance.unwrap_or(DEFAULT_MIN_DISTANCE),
+        barn: args.barn,
+        jobs,
+        policy_radius,
+        progress: std::io::stderr().is_terminal(),
+    };
+    let evaluator = Evaluator::new(cfg, agent);
+    let report = run_suite_on(&evaluator, &suite.display().to_string(), &maps, &plan, &opts)?;
+    let written = write_suite(&report, &out)?;
+    if let Some(line) = policy_line {
+        super::say!("{line}")?;
+    }
+    super::write_stdout(format_args!("{}", report.markdown()))?;
+    for f in written {
+        super::say!("wrote {}", f.display())?;
+    }
+    Ok(())
+}
+
 /// A map name as one safe path component (`eval/<slug>`): lower-case letters, digits, `-` and
 /// `_`, everything else `-`, so a map named `../x` cannot write outside `eval/`.
 fn slug(name: &str) -> String {
@@ -117,6 +188,19 @@ pub fn run(args: EvalArgs) -> Result<()> {
     cfg.drive = settings.drive;
     cfg.pursuit = settings.pursuit;
     cfg.dwa = settings.dwa;
+    let trained_radius = cfg.robot.radius;
+    if let Some(r) = args.radius {
+        if !(r.is_finite() && (MIN_RADIUS..=MAX_RADIUS).contains(&r)) {
+            return Err(Error::Usage(format!(
+                "--radius {r}: must be between {MIN_RADIUS} and {MAX_RADIUS} m (BARN's Jackal: {})",
+                crate::sim::barn::JACKAL_RADIUS
+            )));
+        }
+        cfg.robot.radius = r;
+    }
+    if args.barn {
+        crate::eval::suite::apply_barn_protocol(&mut cfg);
+    }
     if let Err(e) = cfg.validate() {
         // Name the file the offending value came from: the settings file when one was given.
         return Err(match (&args.config, &args.checkpoint) {
@@ -125,7 +209,17 @@ pub fn run(args: EvalArgs) -> Result<()> {
             (None, None) => Error::Usage(e.to_string()),
         });
     }
-    let map = load_map(&super::map_arg(&args.map))?;
+    if let Some(suite) = &args.suite {
+        // Stated in the table when a policy drives a robot of another size than it learnt on.
+        let policy_radius =
+            (agent.is_some() && methods.iter().any(|m| m.uses_policy()) && cfg.robot.radius != trained_radius)
+                .then_some(trained_radius);
+        return run_suite(&args, suite, methods, cfg, agent, policy_radius, policy_line);
+    }
+    let Some(map_name) = &args.map else {
+        return Err(Error::Usage("pass --map FILE or --suite DIR".to_string()));
+    };
+    let map = load_map(&super::map_arg(map_name))?;
     let known = Arc::new(map.world);
     // Refused before the evaluation, not after it.
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("eval").join(slug(known.name())));

@@ -15,6 +15,7 @@
 pub mod figures;
 mod output;
 pub mod report;
+pub mod suite;
 mod types;
 pub mod unseen;
 
@@ -36,6 +37,7 @@ use crate::sim::world::World;
 
 pub use output::{Outputs, write_outputs};
 pub use report::{MethodSummary, Report, Stat, Timing, wilson_interval};
+pub use suite::{SuiteOptions, SuiteReport, run_suite, suite_maps, write_suite};
 pub use types::{Case, EvalPlan, Evaluation, Method, Run, RunOutcome, RunRecord, Trajectory};
 
 /// Most planner seeds per case and most scenarios accepted.
@@ -86,6 +88,20 @@ impl Evaluator {
     /// Fails with a message when the start or goal is not free or no collision-free path joins
     /// them, or when a policy method is asked for without a policy.
     pub fn query(&self, known: Arc<World>, start: Point, goal: Point, plan: &EvalPlan) -> Result<Evaluation> {
+        self.query_facing(known, start, None, goal, plan)
+    }
+
+    /// [`Evaluator::query`] with the start facing `heading` (radians), or along the shortest
+    /// path's first segment when `None`. A benchmark that fixes the start pose (BARN: facing
+    /// +y) needs the first.
+    pub fn query_facing(
+        &self,
+        known: Arc<World>,
+        start: Point,
+        heading: Option<Real>,
+        goal: Point,
+        plan: &EvalPlan,
+    ) -> Result<Evaluation> {
         self.check_plan(plan, None)?;
         // The planners keep their margin; the policy alone needs only the robot's radius.
         let planned = plan.methods.iter().any(|m| m.planner().is_some());
@@ -96,7 +112,7 @@ impl Evaluator {
             }
         }
         let route = self.shortest(&known, start, goal)?;
-        let case = self.make_case(&known, route, None, plan, 0)?;
+        let case = self.make_case(&known, route, heading, plan, 0)?;
         self.evaluate(known, vec![case], plan, false)
     }
 
