@@ -409,7 +409,10 @@ impl SuiteReport {
     fn header(&self) -> String {
         let per_map = match self.maps.first() {
             Some(m) if self.mode == "scenarios" => format!("{} random start-goal pairs per map", m.report.cases.len()),
-            Some(m) => format!("each map's query over {} planner seeds", m.report.runs_per_case),
+            Some(m) => {
+                let n = m.report.runs_per_case;
+                format!("each map's query over {n} planner seed{}", if n == 1 { "" } else { "s" })
+            }
             None => String::new(),
         };
         let unseen = self.maps.first().map_or(0, |m| m.report.unseen_per_case);
