@@ -130,7 +130,8 @@ fn run_suite(
         policy_radius,
         progress: std::io::stderr().is_terminal(),
     };
-    let evaluator = Evaluator::new(cfg, agent);
+    // A suite writes no trajectories.json: keep only the shown runs' poses.
+    let evaluator = Evaluator::new(cfg, agent).keep_trajectories(false);
     let report = run_suite_on(&evaluator, &suite.display().to_string(), &maps, &plan, &opts)?;
     let written = write_suite(&report, &out)?;
     if let Some(line) = policy_line {
