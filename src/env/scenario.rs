@@ -108,16 +108,7 @@ impl ScenarioConfig {
         // scenario stream (and the shipped policy stays reproducible).
         let hidden = self.out_of_sight > 0.0 && rng.random::<Real>() < self.out_of_sight;
         for _ in 0..MAX_SCENARIO_TRIES {
-            let s = Point::new(rng.random::<Real>() * world.width(), rng.random::<Real>() * world.height());
-            if world.clearance(&s) < start_clear {
-                continue;
-            }
-            let d = self.min_distance + rng.random::<Real>() * (self.max_distance - self.min_distance);
-            let a = rng.random::<Real>() * std::f64::consts::TAU;
-            let g = s + Vector::new(a.cos(), a.sin()) * d;
-            if !world.contains(&g) || world.clearance(&g) < goal_clear {
-                continue;
-            }
+            let Some((s, g)) = self.candidate(world, start_clear, goal_clear, rng) else { continue };
             if hidden && world.segment_free(&s, &g, radius) {
                 continue;
             }
@@ -135,6 +126,26 @@ impl ScenarioConfig {
         )))
     }
 
+    /// One draw of a start and a goal the given clearances and the distance range allow, or
+    /// `None`. The draws come in a fixed order (start, distance, direction), which the scenario
+    /// streams of existing runs depend on.
+    fn candidate<R: Rng + ?Sized>(
+        &self,
+        world: &World,
+        start_clear: Real,
+        goal_clear: Real,
+        rng: &mut R,
+    ) -> Option<(Point, Point)> {
+        let s = Point::new(rng.random::<Real>() * world.width(), rng.random::<Real>() * world.height());
+        if world.clearance(&s) < start_clear {
+            return None;
+        }
+        let d = self.min_distance + rng.random::<Real>() * (self.max_distance - self.min_distance);
+        let a = rng.random::<Real>() * std::f64::consts::TAU;
+        let g = s + Vector::new(a.cos(), a.sin()) * d;
+        (world.contains(&g) && world.clearance(&g) >= goal_clear).then_some((s, g))
+    }
+
     /// Checks that `world` supplies scenarios at a useful rate before a run counts on it: draws
     /// up to [`SUPPLY_CHECK_TRIES`] candidates (as [`Self::sample`] does, from `rng`, a stream of
     /// its own) and fails, naming the keys to change, when fewer than one in
@@ -148,14 +159,7 @@ impl ScenarioConfig {
         let mut tries = 0usize;
         while tries < SUPPLY_CHECK_TRIES && accepted < SUPPLY_CHECK_ENOUGH {
             tries += 1;
-            let s = Point::new(rng.random::<Real>() * world.width(), rng.random::<Real>() * world.height());
-            if world.clearance(&s) < start_clear {
-                continue;
-            }
-            let d = self.min_distance + rng.random::<Real>() * (self.max_distance - self.min_distance);
-            let a = rng.random::<Real>() * std::f64::consts::TAU;
-            let g = s + Vector::new(a.cos(), a.sin()) * d;
-            if world.contains(&g) && world.clearance(&g) >= goal_clear {
+            if self.candidate(world, start_clear, goal_clear, rng).is_some() {
                 accepted += 1;
             }
         }
