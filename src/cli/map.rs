@@ -26,7 +26,7 @@ pub enum MapCommand {
     },
     /// Draw the map, its start and goal, and optionally a lidar scan.
     Render {
-        /// Map file (.toml or ROS .yaml) or built-in name (fe, se).
+        /// Map file (.toml, ROS .yaml or Gazebo .world) or built-in name (fe, se).
         map: String,
         /// Output picture (.svg or .png).
         #[arg(long)]

@@ -128,7 +128,7 @@ pub fn load_config(path: &std::path::Path) -> Result<crate::config::ExperimentCo
     Ok(cfg)
 }
 
-/// A map argument: a built-in name (`fe`, `se`) or a path to a TOML or ROS YAML map.
+/// A map argument: a built-in name (`fe`, `se`) or a path to a TOML, ROS YAML or Gazebo SDF map.
 pub fn map_arg(text: &str) -> PathBuf {
     PathBuf::from(text)
 }

@@ -24,7 +24,7 @@ pub struct PlanArgs {
     /// pursuit (default: the built-in defaults).
     #[arg(long)]
     pub config: Option<std::path::PathBuf>,
-    /// Map file (.toml or ROS .yaml) or built-in name (fe, se).
+    /// Map file (.toml, ROS .yaml or Gazebo .world) or built-in name (fe, se).
     #[arg(long)]
     pub map: String,
     /// Planner: prm, rrt, astar or reference.
