@@ -472,12 +472,7 @@ impl World {
 
 /// Two numbers in [0, 1) from a cell index (SplitMix64), the sample's place inside its cell.
 fn jitter(index: u64) -> (Real, Real) {
-    let mix = |mut z: u64| {
-        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    };
+    use crate::rng::mix;
     let a = mix(index);
     let b = mix(a);
     let unit = |z: u64| (z >> 11) as Real / (1u64 << 53) as Real;
