@@ -199,17 +199,23 @@ pub fn reference_path(
     config: &ReferenceConfig,
 ) -> Result<Plan> {
     let started = Instant::now();
-    if let Some(status) = check_query(world, radius, start, goal) {
-        return Ok(Plan::failed(status, started, 0));
-    }
-    if world.segment_free(start, goal, radius) {
-        return Ok(Plan::solved(Path::new(vec![*start, *goal]), started, 2));
+    if let Some(plan) = trivial_answer(world, radius, start, goal, started) {
+        return Ok(plan);
     }
     match super::tangent::shortest_path(world, radius, start, goal, config.sides) {
         Ok((Some(points), checked)) => Ok(Plan::solved(Path::new(points), started, checked)),
         Ok((None, checked)) => Ok(Plan::failed(PlanStatus::NoPath, started, checked)),
         Err(_) => reference_path_outlines(world, radius, start, goal, config),
     }
+}
+
+/// The answer both methods give before any search: a failed query (start or goal not free,
+/// outside the map), or the straight segment when it is free.
+fn trivial_answer(world: &World, radius: Real, start: &Point, goal: &Point, started: Instant) -> Option<Plan> {
+    if let Some(status) = check_query(world, radius, start, goal) {
+        return Some(Plan::failed(status, started, 0));
+    }
+    world.segment_free(start, goal, radius).then(|| Plan::solved(Path::new(vec![*start, *goal]), started, 2))
 }
 
 /// The reference by the outline method: the visibility graph of the circumscribing polygons
@@ -227,11 +233,8 @@ pub fn reference_path_outlines(
     config: &ReferenceConfig,
 ) -> Result<Plan> {
     let started = Instant::now();
-    if let Some(status) = check_query(world, radius, start, goal) {
-        return Ok(Plan::failed(status, started, 0));
-    }
-    if world.segment_free(start, goal, radius) {
-        return Ok(Plan::solved(Path::new(vec![*start, *goal]), started, 2));
+    if let Some(plan) = trivial_answer(world, radius, start, goal, started) {
+        return Ok(plan);
     }
     let mut vertices = vec![Vertex { at: *start, neighbours: None }, Vertex { at: *goal, neighbours: None }];
     for o in world.obstacles() {
