@@ -26,7 +26,7 @@ use crate::validate::Validate;
 mod renamed;
 mod train;
 
-pub use renamed::RENAMED_KEYS;
+pub use renamed::{RENAMED_KEYS, get as value_at};
 pub use train::{EscapeConfig, TrainConfig};
 
 /// Resolves a path written inside a file relative to that file's directory.

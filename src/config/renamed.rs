@@ -42,7 +42,7 @@ fn take(table: &mut toml::Table, key: &str) -> Option<toml::Value> {
 }
 
 /// The value at a dotted `key` of `table`, if there is one.
-fn get<'a>(table: &'a toml::Table, key: &str) -> Option<&'a toml::Value> {
+pub fn get<'a>(table: &'a toml::Table, key: &str) -> Option<&'a toml::Value> {
     let mut parts = key.split('.').peekable();
     let mut t = table;
     while let Some(part) = parts.next() {

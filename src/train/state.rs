@@ -65,7 +65,9 @@ const ADJUSTABLE_ON_RESUME: [&str; 4] =
 
 /// A note for each [`ADJUSTABLE_ON_RESUME`] key whose value differs between `saved` and `now`.
 fn adjusted_keys(saved: &toml::Value, now: &toml::Value) -> Vec<String> {
-    let at = |v: &toml::Value, key: &str| key.split('.').try_fold(v.clone(), |v, k| v.get(k).cloned());
+    fn at<'a>(config: &'a toml::Value, key: &str) -> Option<&'a toml::Value> {
+        config.as_table().and_then(|t| crate::config::value_at(t, key))
+    }
     ADJUSTABLE_ON_RESUME
         .iter()
         .filter_map(|key| match (at(saved, key), at(now, key)) {
