@@ -109,12 +109,7 @@ fn run_suite(
     let maps = suite_maps(suite)?;
     let name = suite.file_name().map_or_else(|| "suite".to_string(), |n| n.to_string_lossy().into_owned());
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("eval").join(format!("suite-{}", slug(&name))));
-    if out.exists() && !out.is_dir() {
-        return Err(Error::Usage(format!(
-            "--out {}: exists and is not a directory: pass a directory for the suite's tables",
-            out.display()
-        )));
-    }
+    check_out_dir(&out)?;
     let jobs = match args.jobs {
         Some(0) => return Err(Error::Usage("--jobs 0: pass at least 1 thread".to_string())),
         Some(n) => n,
@@ -140,6 +135,18 @@ fn run_suite(
     super::write_stdout(format_args!("{}", report.markdown()))?;
     for f in written {
         super::say!("wrote {}", f.display())?;
+    }
+    Ok(())
+}
+
+/// Refuses an output path that exists and is not a directory, before the evaluation rather
+/// than after it.
+fn check_out_dir(out: &std::path::Path) -> Result<()> {
+    if out.exists() && !out.is_dir() {
+        return Err(Error::Usage(format!(
+            "--out {}: exists and is not a directory: pass a directory for the tables and figures",
+            out.display()
+        )));
     }
     Ok(())
 }
@@ -222,14 +229,8 @@ pub fn run(args: EvalArgs) -> Result<()> {
     };
     let map = load_map(&super::map_arg(map_name))?;
     let known = Arc::new(map.world);
-    // Refused before the evaluation, not after it.
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("eval").join(slug(known.name())));
-    if out.exists() && !out.is_dir() {
-        return Err(Error::Usage(format!(
-            "--out {}: exists and is not a directory: pass a directory for the tables and figures",
-            out.display()
-        )));
-    }
+    check_out_dir(&out)?;
     let runs = args.runs.unwrap_or(DEFAULT_RUNS);
     let plan = EvalPlan { methods, seed: args.seed, runs, unseen: args.unseen, show: args.show };
     let evaluator = Evaluator::new(cfg, agent).keep_trajectories(args.trajectories);
