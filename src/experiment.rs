@@ -7,18 +7,19 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::ExperimentConfig;
-use crate::env::{NavEnv, Scenario, outcome_rates, rollout_scenarios};
+use crate::config::{ExperimentConfig, GenerateSpec, resolve_relative};
+use crate::env::{NavEnv, Scenario, outcome_rates, rollout_envs, rollout_scenarios, unseen};
 use crate::error::{Error, Result};
 use crate::io::{Bundle, crc32};
 use crate::rl::ddpg::Agent;
 use crate::rng;
 use crate::run_dir::POLICY_FILES;
 use crate::sim::lidar::Lidar;
-use crate::sim::maps::load_map;
+use crate::sim::maps::{MAP_EXTENSIONS, load_map, maps_in_folder};
 use crate::sim::robot::DiffDrive;
-use crate::sim::world::World;
+use crate::sim::world::{Obstacle, World};
 use crate::validate::Validate;
+use crate::worldgen;
 
 /// Result of one evaluation on the fixed scenario set.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -35,16 +36,45 @@ pub struct EvalPoint {
     pub mean_reward: f64,
 }
 
-/// The fixed evaluation set: scenarios spread over the training maps, seeded by the config,
-/// drawn without the training curriculum.
-pub fn eval_scenarios(cfg: &ExperimentConfig, worlds: &[Arc<World>]) -> Result<Vec<(usize, Scenario)>> {
+/// One case of the fixed evaluation set: a scenario on one of the evaluation worlds, with the
+/// unseen obstacles that stand in the world it is driven in (none unless `scenario.unseen`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalCase {
+    /// Index into the evaluation worlds.
+    pub map: usize,
+    /// Start and goal.
+    pub scenario: Scenario,
+    /// Obstacles the map does not show.
+    pub unseen: Vec<Obstacle>,
+}
+
+/// The fixed evaluation set: scenarios spread over the evaluation worlds (the validation
+/// worlds, or the training maps when none are configured), seeded by the config, drawn without
+/// the training curriculum, with unseen obstacles drawn as training draws them.
+pub fn eval_scenarios(cfg: &ExperimentConfig, worlds: &[Arc<World>]) -> Result<Vec<EvalCase>> {
     let mut out = Vec::with_capacity(cfg.train.eval_scenarios);
     let n_maps = worlds.len();
     for (m, world) in worlds.iter().enumerate() {
         let n = cfg.train.eval_scenarios / n_maps + usize::from(m < cfg.train.eval_scenarios % n_maps);
         let mut rng = rng::stream(cfg.seed, "eval-scenarios", m as u64);
         for s in cfg.scenario.uniform().sample_many(world, cfg.robot.radius, n, &mut rng)? {
-            out.push((m, s));
+            out.push(EvalCase { map: m, scenario: s, unseen: Vec::new() });
+        }
+        if cfg.scenario.unseen > 0 {
+            // A stream of its own, so the scenarios are those of a config without them.
+            let mut rng = rng::stream(cfg.seed, "eval-scenarios-unseen", m as u64);
+            for case in out.iter_mut().filter(|c| c.map == m) {
+                let (start, goal) = (case.scenario.start.position(), case.scenario.goal);
+                case.unseen = unseen::draw_for_episode(
+                    world,
+                    cfg.robot.radius,
+                    &start,
+                    &goal,
+                    cfg.scenario.unseen,
+                    cfg.scenario.unseen_share,
+                    &mut rng,
+                )?;
+            }
         }
     }
     Ok(out)
@@ -62,28 +92,128 @@ pub fn make_env(cfg: &ExperimentConfig, world: Arc<World>) -> Result<NavEnv> {
     )
 }
 
-/// Runs the agent deterministically (no noise) on `scenarios`.
+/// Runs the agent deterministically (no noise) on `cases`.
 pub fn evaluate(
     agent: &Agent,
     cfg: &ExperimentConfig,
     worlds: &[Arc<World>],
-    scenarios: &[(usize, Scenario)],
+    cases: &[EvalCase],
     step: u64,
 ) -> Result<EvalPoint> {
-    let mut all = Vec::with_capacity(scenarios.len());
+    let mut all = Vec::with_capacity(cases.len());
+    let mut perturbed = Vec::new();
     for (m, world) in worlds.iter().enumerate() {
-        let mine: Vec<Scenario> = scenarios.iter().filter(|(k, _)| *k == m).map(|(_, s)| *s).collect();
-        let template = make_env(cfg, world.clone())?;
-        all.extend(rollout_scenarios(&template, &mine, cfg.env.max_steps, false, |obs, n| agent.act(obs, n))?);
+        // The cases on a map as it is run together; each case with unseen obstacles has a world
+        // of its own, and all of those run together at the end.
+        let plain: Vec<Scenario> =
+            cases.iter().filter(|c| c.map == m && c.unseen.is_empty()).map(|c| c.scenario).collect();
+        if !plain.is_empty() {
+            let template = make_env(cfg, world.clone())?;
+            all.extend(rollout_scenarios(&template, &plain, cfg.env.max_steps, false, |obs, n| agent.act(obs, n))?);
+        }
+        for case in cases.iter().filter(|c| c.map == m && !c.unseen.is_empty()) {
+            let mut env = make_env(cfg, Arc::new(unseen::driven_world(world, &case.unseen)?))?;
+            env.reset(case.scenario.start, case.scenario.goal);
+            perturbed.push(env);
+        }
     }
+    all.extend(rollout_envs(perturbed, cfg.env.max_steps, false, |obs, n| agent.act(obs, n))?);
     let (success, collision, timeout) = outcome_rates(&all);
     let mean_reward = all.iter().map(|r| r.reward).sum::<f64>() / all.len().max(1) as f64;
     Ok(EvalPoint { step, success, collision, timeout, mean_reward })
 }
 
-/// Loads the experiment's training maps.
+/// Loads the experiment's training maps: files, folders and generated families of `[map]`.
 pub fn load_train_worlds(cfg: &ExperimentConfig, config_path: &Path) -> Result<Vec<Arc<World>>> {
-    cfg.train_map_paths(config_path).iter().map(|p| load_map(p).map(|m| Arc::new(m.world))).collect()
+    load_worlds(cfg, &cfg.map.train, &cfg.map.generate, "map.train", config_path)
+}
+
+/// The worlds `best.bin` is picked on: `[map]`'s validation worlds, or `train` (the training
+/// maps) when none are configured.
+pub fn load_validation_worlds(
+    cfg: &ExperimentConfig,
+    config_path: &Path,
+    train: &[Arc<World>],
+) -> Result<Vec<Arc<World>>> {
+    if !cfg.map.has_validation() {
+        return Ok(train.to_vec());
+    }
+    load_worlds(cfg, &cfg.map.validation, &cfg.map.validation_generate, "map.validation", config_path)
+}
+
+/// The worlds of one list (files, folders of maps, built-in names; `key` names it in errors)
+/// and its generated families, in that order.
+fn load_worlds(
+    cfg: &ExperimentConfig,
+    list: &[String],
+    families: &[GenerateSpec],
+    key: &str,
+    config_path: &Path,
+) -> Result<Vec<Arc<World>>> {
+    let mut worlds = Vec::new();
+    for entry in list {
+        let p = resolve_relative(config_path, entry);
+        if p.is_dir() {
+            let files = maps_in_folder(&p)?;
+            if files.is_empty() {
+                return Err(Error::Usage(format!(
+                    "{}: {key} names the folder {}, which holds no map (files ending in .{}): name a folder of maps",
+                    config_path.display(),
+                    p.display(),
+                    MAP_EXTENSIONS.join(", .")
+                )));
+            }
+            for f in files {
+                worlds.push(Arc::new(load_map(&f)?.world));
+            }
+        } else {
+            worlds.push(Arc::new(load_map(&p)?.world));
+        }
+    }
+    let mut jobs = Vec::new();
+    for spec in families {
+        let kind = spec.world_kind().map_err(|e| Error::Usage(format!("{}: {key}: {e}", config_path.display())))?;
+        let params = spec.params(cfg.robot.radius);
+        jobs.extend(spec.seed_range().map(|seed| (kind, seed, params.clone(), spec.world_name(seed))));
+    }
+    worlds.extend(generate_all(&jobs)?);
+    Ok(worlds)
+}
+
+/// The worlds of `jobs` (kind, seed, parameters, name), in order, generated on every core:
+/// each world depends on its own job alone, so the result is the same on any number of cores.
+fn generate_all(jobs: &[(worldgen::WorldKind, u64, worldgen::GenParams, String)]) -> Result<Vec<Arc<World>>> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(jobs.len().max(1));
+    // Thread t makes jobs t, t + threads, ...: the kinds differ in cost and come in blocks.
+    let parts: Vec<Result<Vec<Arc<World>>>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..threads)
+            .map(|t| {
+                scope.spawn(move || {
+                    jobs.iter()
+                        .skip(t)
+                        .step_by(threads)
+                        .map(|(kind, seed, params, name)| {
+                            worldgen::generate(*kind, *seed, params, name).map(|g| Arc::new(g.map.world))
+                        })
+                        .collect()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_else(|_| Err(Error::internal("a world generator thread panicked"))))
+            .collect()
+    });
+    let mut parts: Vec<std::vec::IntoIter<Arc<World>>> =
+        parts.into_iter().map(|p| p.map(Vec::into_iter)).collect::<Result<_>>()?;
+    let mut worlds = Vec::with_capacity(jobs.len());
+    for k in 0..jobs.len() {
+        match parts[k % threads].next() {
+            Some(w) => worlds.push(w),
+            None => return Err(Error::internal("a world generator returned too few worlds")),
+        }
+    }
+    Ok(worlds)
 }
 
 /// The config as the TOML a run directory and a checkpoint store.

@@ -24,6 +24,14 @@ fn shipped_configs_load_and_resolve_maps() {
         assert_eq!(maps, vec![Path::new("configs/maps/fe.toml").to_path_buf()]);
         assert!(prm_ddpg::sim::maps::load_map(&maps[0]).is_ok());
     }
+    // The generalist's: 36 beams, two known maps, generated families and held-out validation.
+    let path = Path::new("configs/generalist.toml");
+    let cfg = ExperimentConfig::load(path).unwrap();
+    assert_eq!(cfg.lidar.beams, 36);
+    assert!(cfg.map.has_validation() && cfg.scenario.unseen == 3);
+    for m in cfg.train_map_paths(path) {
+        assert!(prm_ddpg::sim::maps::load_map(&m).is_ok(), "{}", m.display());
+    }
     // Every key is optional: an empty file is the defaults.
     assert_eq!(load_text(""), "");
 }

@@ -148,7 +148,7 @@ eval_scenarios = 50
     // The random policy on the same fixed scenarios.
     let cfg = ExperimentConfig::load(&cfg_path).unwrap();
     let worlds = load_train_worlds(&cfg, &cfg_path).unwrap();
-    let scenarios: Vec<_> = eval_scenarios(&cfg, &worlds).unwrap().into_iter().map(|(_, s)| s).collect();
+    let scenarios: Vec<_> = eval_scenarios(&cfg, &worlds).unwrap().into_iter().map(|c| c.scenario).collect();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let rollouts = rollout_scenarios(
         &make_env(&cfg, Arc::clone(&worlds[0])).unwrap(),

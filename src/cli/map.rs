@@ -52,9 +52,13 @@ pub struct GenerateArgs {
     /// Seed of the world; a draft without a path is redrawn from a stream derived from it.
     #[arg(long)]
     seed: u64,
-    /// The TOML map to write.
+    /// The TOML map to write; with --count above 1, the folder to write `KIND-SEED.toml` files
+    /// into (a suite for `eval --suite` and `[map] train`).
     #[arg(long)]
     out: PathBuf,
+    /// Worlds to write, seeds --seed to --seed + count - 1 (default 1: the one file --out).
+    #[arg(long, default_value_t = 1)]
+    count: u64,
     /// Map width, metres.
     #[arg(long, default_value_t = GenParams::default().width)]
     width: f64,
@@ -97,6 +101,21 @@ fn generate(a: &GenerateArgs) -> Result<()> {
         passage: a.passage,
         room: a.room,
     };
+    if a.count != 1 {
+        let written = crate::worldgen::write_family(a.kind, a.seed, a.count, &params, &a.out)?;
+        let obstacles: usize = written.iter().map(|(_, g)| g.map.world.obstacles().len()).sum();
+        println!(
+            "wrote {} {} worlds ({} m x {} m, seeds {} to {}, {obstacles} obstacles in all) into {}",
+            written.len(),
+            a.kind.name(),
+            a.width,
+            a.height,
+            a.seed,
+            a.seed + a.count - 1,
+            a.out.display()
+        );
+        return Ok(());
+    }
     let name = a.out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "generated".into());
     let world = crate::worldgen::generate(a.kind, a.seed, &params, &name)?;
     crate::io::write_atomic(&a.out, world.toml.as_bytes())?;

@@ -23,9 +23,11 @@ use crate::sim::lidar::LidarConfig;
 use crate::sim::robot::{ACTION_DIM, RobotConfig};
 use crate::validate::Validate;
 
+mod map;
 mod renamed;
 mod train;
 
+pub use map::{GenerateSpec, MAX_GENERATED_WORLDS, MapSection};
 pub use renamed::{RENAMED_KEYS, get as value_at};
 pub use train::{EscapeConfig, TrainConfig};
 
@@ -40,30 +42,6 @@ pub fn resolve_relative(base_file: &Path, written: &str) -> PathBuf {
     match base_file.parent() {
         Some(dir) => dir.join(p),
         None => p.to_path_buf(),
-    }
-}
-
-/// `[map]`: which maps the experiment trains on.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct MapSection {
-    /// Map files (TOML or ROS YAML) or built-in names (`fe`, `se`), relative to the config file.
-    /// Training scenarios are drawn from these maps in turn.
-    pub train: Vec<String>,
-}
-
-impl Default for MapSection {
-    fn default() -> Self {
-        Self { train: vec!["fe".to_string()] }
-    }
-}
-
-impl Validate for MapSection {
-    fn validate(&self) -> Result<(), FieldError> {
-        if self.train.is_empty() {
-            return Err(FieldError::new("map.train", "[]", "must name at least one map (for example [\"fe\"])"));
-        }
-        Ok(())
     }
 }
 
@@ -105,7 +83,7 @@ pub struct ExperimentConfig {
 
 impl Validate for ExperimentConfig {
     fn validate(&self) -> Result<(), FieldError> {
-        self.map.validate()?;
+        self.map.validate_for(self.robot.radius)?;
         self.robot.validate()?;
         self.lidar.validate()?;
         self.env.validate()?;
@@ -188,24 +166,34 @@ impl ExperimentConfig {
         Ok((cfg, warnings))
     }
 
-    /// The train maps as absolute paths (built-in names unchanged), resolved relative to the
-    /// config file `path`, for a run directory whose config must work from anywhere.
-    pub fn resolved_train_maps(&self, path: &Path) -> Result<Vec<String>> {
-        self.train_map_paths(path)
-            .into_iter()
-            .map(|p| {
-                if crate::sim::maps::builtin_map(&p.to_string_lossy()).is_some() {
-                    return Ok(p.to_string_lossy().into_owned());
-                }
-                std::path::absolute(&p)
-                    .map(|a| a.to_string_lossy().into_owned())
-                    .map_err(|e| Error::io(&p, "cannot resolve the map path", e))
-            })
-            .collect()
-    }
-
-    /// The train map paths, resolved relative to the config file `path`.
+    /// The train map entries (files, folders, built-in names), resolved relative to the config
+    /// file `path`.
     pub fn train_map_paths(&self, path: &Path) -> Vec<PathBuf> {
         self.map.train.iter().map(|m| resolve_relative(path, m)).collect()
     }
+
+    /// The train and validation map lists as absolute paths (built-in names unchanged),
+    /// resolved relative to the config file `path`, for a run directory whose config must work
+    /// from anywhere.
+    pub fn resolve_map_lists(&mut self, path: &Path) -> Result<()> {
+        self.map.train = absolute_map_paths(&self.map.train, path)?;
+        self.map.validation = absolute_map_paths(&self.map.validation, path)?;
+        Ok(())
+    }
+}
+
+/// `list` (map files, folders or built-in names written in the config file `path`) as
+/// absolute paths, built-in names unchanged.
+fn absolute_map_paths(list: &[String], path: &Path) -> Result<Vec<String>> {
+    list.iter()
+        .map(|m| {
+            let p = resolve_relative(path, m);
+            if crate::sim::maps::builtin_map(&p.to_string_lossy()).is_some() {
+                return Ok(p.to_string_lossy().into_owned());
+            }
+            std::path::absolute(&p)
+                .map(|a| a.to_string_lossy().into_owned())
+                .map_err(|e| Error::io(&p, "cannot resolve the map path", e))
+        })
+        .collect()
 }

@@ -145,6 +145,54 @@ impl DistanceField {
         Self { nx, ny, resolution: res, dist }
     }
 
+    /// The cell of `p`, clamped into the grid.
+    fn cell_of(&self, p: &Point) -> usize {
+        let i = ((p.x / self.resolution).floor().max(0.0) as usize).min(self.nx - 1);
+        let j = ((p.y / self.resolution).floor().max(0.0) as usize).min(self.ny - 1);
+        j * self.nx + i
+    }
+
+    /// Whether the cell of `p` is joined to the goal (a stricter test than [`Self::distance`],
+    /// which also answers from a neighbouring cell).
+    pub fn reaches(&self, p: &Point) -> bool {
+        self.dist[self.cell_of(p)].is_finite()
+    }
+
+    /// A way from `start` to `goal` (the point the field was made for) along the field's
+    /// steepest descent: `start`, the centres of the cells passed, `goal`. `None` when `start`'s
+    /// cell is not joined to the goal. A grid path, up to 8% long and a cell off the exact one:
+    /// what training places unseen obstacles along, where an exact path costs too much time.
+    pub fn descend(&self, start: &Point, goal: &Point) -> Option<Vec<Point>> {
+        let mut c = self.cell_of(start);
+        if !self.dist[c].is_finite() {
+            return None;
+        }
+        let mut points = vec![*start];
+        let res = self.resolution;
+        // Every move goes to a strictly smaller distance, so at most one visit a cell.
+        for _ in 0..self.dist.len() {
+            let (i, j) = ((c % self.nx) as i64, (c / self.nx) as i64);
+            let mut best = c;
+            for (di, dj) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
+                let (a, b) = (i + di, j + dj);
+                if a < 0 || b < 0 || a >= self.nx as i64 || b >= self.ny as i64 {
+                    continue;
+                }
+                let n = b as usize * self.nx + a as usize;
+                if self.dist[n] < self.dist[best] {
+                    best = n;
+                }
+            }
+            if best == c {
+                break;
+            }
+            c = best;
+            points.push(Point::new(((c % self.nx) as Real + 0.5) * res, ((c / self.nx) as Real + 0.5) * res));
+        }
+        points.push(*goal);
+        Some(points)
+    }
+
     /// Distance from `p` to the goal along free space (cost-weighted where there is a margin),
     /// bilinearly interpolated between cell centres; `None` where `p` is not connected to the
     /// goal.
@@ -236,5 +284,25 @@ mod tests {
         // than without the margin.
         let hugging = Point::new(3.75, 2.0);
         assert!(g.distance(&hugging).unwrap() > f.distance(&hugging).unwrap() + 0.5);
+
+        // The descent from (2, 2) runs over free cells, a cell at a time, around the wall, about
+        // as long as the field says.
+        let start = Point::new(2.0, 2.0);
+        let way = f.descend(&start, &goal).unwrap();
+        assert_eq!((way[0], *way.last().unwrap()), (start, goal));
+        assert!(way.iter().any(|p| p.y > 8.0), "the way passes over the wall");
+        for w in way.windows(2) {
+            assert!((w[1] - w[0]).norm() <= 0.1 * std::f64::consts::SQRT_2 + 0.08, "{:?}", w);
+        }
+        assert!(way[1..way.len() - 1].iter().all(|p| world.clearance(p) >= 0.2 - 0.05));
+        let length: Real = way.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+        assert!((length - behind).abs() < 0.3, "{length} against {behind}");
+        assert!(f.reaches(&start));
+        // A point walled in reaches nothing and has no way.
+        let boxed =
+            World::new("boxed", 10.0, 10.0, vec![Obstacle::Rect { min: [0.0, 4.0], max: [10.0, 5.0] }]).unwrap();
+        let split = DistanceField::new(&OccupancyGrid::new(&boxed, 0.2, 0.1).unwrap().into(), &Point::new(5.0, 8.0));
+        assert!(!split.reaches(&Point::new(5.0, 1.0)));
+        assert!(split.descend(&Point::new(5.0, 1.0), &Point::new(5.0, 8.0)).is_none());
     }
 }

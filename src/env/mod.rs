@@ -20,13 +20,14 @@ mod nav_env;
 mod reward;
 mod rollout;
 mod scenario;
+pub mod unseen;
 mod vec_env;
 
 pub use geodesic::{CostGrid, DistanceField};
 pub use nav_env::{NavEnv, NavState, Outcome, StepResult, obs_dim};
 pub use reward::{ProgressMetric, RewardConfig, StepFacts};
-pub use rollout::{Rollout, outcome_rates, rollout_scenarios};
-pub use scenario::{MAX_SCENARIO_TRIES, Scenario, ScenarioConfig};
+pub use rollout::{Rollout, outcome_rates, rollout_envs, rollout_scenarios};
+pub use scenario::{MAX_SCENARIO_TRIES, MAX_TRAINING_UNSEEN, MapOrder, Scenario, ScenarioConfig};
 pub use vec_env::{EpisodeSummary, VecEnv, VecEnvState};
 
 /// `[env]`: episode length and observation scaling.

@@ -113,7 +113,9 @@ impl NavEnv {
         Ok(Self { world, robot, lidar, env, reward, state, grid, field: None })
     }
 
-    fn grid_for(world: &World, robot: &DiffDrive, reward: &RewardConfig) -> Result<Option<Arc<CostGrid>>> {
+    /// The geodesic progress grid of `world` for this robot and reward, or `None` when progress
+    /// is Euclidean; what [`NavEnv::set_world_with_grid`] takes, so callers can cache it.
+    pub fn grid_for(world: &World, robot: &DiffDrive, reward: &RewardConfig) -> Result<Option<Arc<CostGrid>>> {
         Ok(match reward.progress_metric {
             ProgressMetric::Euclidean => None,
             ProgressMetric::Geodesic => Some(Arc::new(CostGrid::new(
@@ -164,6 +166,20 @@ impl NavEnv {
         self.update_field();
         self.rescan();
         Ok(())
+    }
+
+    /// [`NavEnv::set_world`] with `grid` already made by [`NavEnv::grid_for`] for `world`
+    /// (training caches one per map instead of rasterising at every reset).
+    pub fn set_world_with_grid(&mut self, world: Arc<World>, grid: Option<Arc<CostGrid>>) {
+        self.grid = grid;
+        self.world = world;
+        self.update_field();
+        self.rescan();
+    }
+
+    /// The reward settings.
+    pub fn reward_config(&self) -> &RewardConfig {
+        &self.reward
     }
 
     fn rescan(&mut self) {

@@ -32,13 +32,12 @@ pub fn rollout_scenarios<P>(
     scenarios: &[Scenario],
     max_steps: usize,
     record: bool,
-    mut policy: P,
+    policy: P,
 ) -> Result<Vec<Rollout>>
 where
     P: FnMut(&[f32], usize) -> Result<Vec<f32>>,
 {
-    let d = template.obs_dim();
-    let mut envs: Vec<NavEnv> = scenarios
+    let envs = scenarios
         .iter()
         .map(|s| {
             let mut e = template.clone();
@@ -46,14 +45,25 @@ where
             e
         })
         .collect();
-    let mut out: Vec<Rollout> = scenarios
+    rollout_envs(envs, max_steps, record, policy)
+}
+
+/// Runs environments already reset (each on its own world, say) for at most `max_steps` steps,
+/// all stepped together, with actions from `policy`; what [`rollout_scenarios`] does after
+/// cloning its template.
+pub fn rollout_envs<P>(mut envs: Vec<NavEnv>, max_steps: usize, record: bool, mut policy: P) -> Result<Vec<Rollout>>
+where
+    P: FnMut(&[f32], usize) -> Result<Vec<f32>>,
+{
+    let Some(d) = envs.first().map(NavEnv::obs_dim) else { return Ok(Vec::new()) };
+    let mut out: Vec<Rollout> = envs
         .iter()
-        .map(|s| Rollout {
+        .map(|e| Rollout {
             outcome: Outcome::Running,
             steps: 0,
             reward: 0.0,
             path_length: 0.0,
-            trajectory: if record { vec![s.start] } else { Vec::new() },
+            trajectory: if record { vec![e.pose()] } else { Vec::new() },
         })
         .collect();
     let mut active: Vec<usize> = (0..envs.len()).collect();

@@ -49,7 +49,35 @@ pub struct ScenarioConfig {
     /// limit) is run again from the same start and goal, so the agent meets its hard cases
     /// more often. Default 0.
     pub retry_failed: Real,
+    /// Most unseen obstacles an episode places along the shortest path from its start to its
+    /// goal, the way `eval --unseen` does ([`crate::env::unseen::place`]): present in the world
+    /// the robot senses, absent from the map. An episode that has them draws their number
+    /// uniformly from 1 to this. Default 0: none. Evaluation sets drawn during training get
+    /// them too, so `best.bin` is picked on the task it is trained for.
+    pub unseen: usize,
+    /// Fraction of episodes with unseen obstacles when `unseen` > 0; the others run on the map
+    /// as it is, so plain point-to-point episodes stay in the mix. Default 0.5.
+    pub unseen_share: Real,
+    /// How an environment picks its next training map at a reset: `"turn"` (the next one in the
+    /// list, the default) or `"random"` (a uniform draw: with hundreds of generated worlds,
+    /// turns would show each environment only a stretch of the list).
+    pub map_order: MapOrder,
 }
+
+/// How training environments go through their maps (`scenario.map_order`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum MapOrder {
+    /// Each reset moves to the next map of the list.
+    #[default]
+    Turn,
+    /// Each reset draws a map uniformly.
+    Random,
+}
+
+/// Most unseen obstacles a training episode accepts (`scenario.unseen`): more would fill the
+/// route rather than block parts of it.
+pub const MAX_TRAINING_UNSEEN: usize = 20;
 
 impl Default for ScenarioConfig {
     fn default() -> Self {
@@ -60,6 +88,9 @@ impl Default for ScenarioConfig {
             max_distance: 8.0,
             out_of_sight: 0.0,
             retry_failed: 0.0,
+            unseen: 0,
+            unseen_share: 0.5,
+            map_order: MapOrder::Turn,
         }
     }
 }
@@ -72,6 +103,8 @@ impl Validate for ScenarioConfig {
         validate::in_range("scenario.max_distance", self.max_distance, 1e-3, 1e5)?;
         validate::in_range("scenario.out_of_sight", self.out_of_sight, 0.0, 1.0)?;
         validate::in_range("scenario.retry_failed", self.retry_failed, 0.0, 1.0)?;
+        validate::count_in_range("scenario.unseen", self.unseen, 0, MAX_TRAINING_UNSEEN)?;
+        validate::in_range("scenario.unseen_share", self.unseen_share, 0.0, 1.0)?;
         if self.max_distance < self.min_distance {
             return Err(FieldError::new(
                 "scenario.max_distance",

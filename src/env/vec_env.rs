@@ -12,12 +12,14 @@ use serde::{Deserialize, Serialize};
 
 use rand::Rng;
 
-use super::{EnvConfig, NavEnv, NavState, Outcome, RewardConfig, Scenario, ScenarioConfig, StepResult};
+use super::scenario::MapOrder;
+use super::unseen;
+use super::{CostGrid, EnvConfig, NavEnv, NavState, Outcome, RewardConfig, Scenario, ScenarioConfig, StepResult};
 use crate::error::{Error, Result};
 use crate::rng::{self, StreamRng};
 use crate::sim::lidar::Lidar;
 use crate::sim::robot::DiffDrive;
-use crate::sim::world::World;
+use crate::sim::world::{Obstacle, World};
 
 /// What a finished episode looked like.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -44,6 +46,10 @@ struct Slot {
     /// The running episode's scenario, kept while it may be retried (`scenario.retry_failed`).
     #[serde(default)]
     current: Option<Scenario>,
+    /// The running episode's unseen obstacles (`scenario.unseen`), so a retry and a resume
+    /// rebuild the same world.
+    #[serde(default)]
+    unseen: Vec<Obstacle>,
 }
 
 /// The mutable state of a [`VecEnv`], for checkpoints.
@@ -60,6 +66,9 @@ pub struct VecEnv {
     scenario: ScenarioConfig,
     envs: Vec<NavEnv>,
     slots: Vec<Slot>,
+    /// Each map's geodesic progress grid once made (`None` inside: Euclidean progress), so a
+    /// reset onto a map seen before costs no rasterising.
+    grids: Vec<Option<Option<Arc<CostGrid>>>>,
     obs_dim: usize,
     obs: Vec<f32>,
     next_obs: Vec<f32>,
@@ -103,9 +112,11 @@ impl VecEnv {
                 reward: 0.0,
                 scenario_rng: rng::stream(seed, "scenario", i as u64),
                 current: None,
+                unseen: Vec::new(),
             });
         }
         let mut v = Self {
+            grids: vec![None; worlds.len()],
             worlds,
             scenario,
             envs,
@@ -120,26 +131,70 @@ impl VecEnv {
         Ok(v)
     }
 
-    /// Starts environment `i` on its current map: its last scenario again when `retry`, else a
-    /// new draw.
+    /// Starts environment `i` on its current map: its last scenario (and unseen obstacles)
+    /// again when `retry`, else a new draw.
     fn reset_env(&mut self, i: usize, retry: bool) -> Result<()> {
         let slot = &mut self.slots[i];
-        let world = &self.worlds[slot.map];
-        let env = &mut self.envs[i];
-        let s = match slot.current.filter(|_| retry) {
-            Some(s) => s,
-            None => self.scenario.sample(world, env.robot().radius(), &mut slot.scenario_rng)?,
+        let known = self.worlds[slot.map].clone();
+        let radius = self.envs[i].robot().radius();
+        let (s, unseen) = match slot.current.filter(|_| retry) {
+            Some(s) => (s, std::mem::take(&mut slot.unseen)),
+            None => {
+                let s = self.scenario.sample(&known, radius, &mut slot.scenario_rng)?;
+                let u = unseen::draw_for_episode(
+                    &known,
+                    radius,
+                    &s.start.position(),
+                    &s.goal,
+                    self.scenario.unseen,
+                    self.scenario.unseen_share,
+                    &mut slot.scenario_rng,
+                )?;
+                (s, u)
+            }
         };
         if self.scenario.retry_failed > 0.0 {
             slot.current = Some(s);
         }
-        if !Arc::ptr_eq(env.world(), world) {
-            env.set_world(world.clone())?;
-        }
-        env.reset(s.start, s.goal);
+        slot.unseen = unseen;
         slot.reward = 0.0;
-        env.observe(&mut self.obs[i * self.obs_dim..(i + 1) * self.obs_dim]);
+        self.put_world(i)?;
+        self.envs[i].reset(s.start, s.goal);
+        self.envs[i].observe(&mut self.obs[i * self.obs_dim..(i + 1) * self.obs_dim]);
         Ok(())
+    }
+
+    /// Gives environment `i` the world its slot names: the map itself (with its cached grid) or,
+    /// when the episode has unseen obstacles, the map with them.
+    fn put_world(&mut self, i: usize) -> Result<()> {
+        let map = self.slots[i].map;
+        if self.slots[i].unseen.is_empty() {
+            let known = self.worlds[map].clone();
+            if Arc::ptr_eq(self.envs[i].world(), &known) {
+                return Ok(());
+            }
+            let grid = match &self.grids[map] {
+                Some(g) => g.clone(),
+                None => {
+                    let env = &self.envs[i];
+                    let g = NavEnv::grid_for(&known, env.robot(), env.reward_config())?;
+                    self.grids[map] = Some(g.clone());
+                    g
+                }
+            };
+            self.envs[i].set_world_with_grid(known, grid);
+            return Ok(());
+        }
+        let world = Arc::new(unseen::driven_world(&self.worlds[map], &self.slots[i].unseen)?);
+        self.envs[i].set_world(world)
+    }
+
+    /// The map an environment moves to after an episode on `map`.
+    fn next_map(&mut self, i: usize) -> usize {
+        match self.scenario.map_order {
+            MapOrder::Turn => (self.slots[i].map + 1) % self.worlds.len(),
+            MapOrder::Random => self.slots[i].scenario_rng.random_range(0..self.worlds.len()),
+        }
     }
 
     /// Number of environments.
@@ -215,7 +270,7 @@ impl VecEnv {
                 let p = self.scenario.retry_failed;
                 let retry = p > 0.0 && r.outcome != Outcome::Goal && slot.scenario_rng.random::<f64>() < p;
                 if !retry {
-                    slot.map = (slot.map + 1) % self.worlds.len();
+                    self.slots[i].map = self.next_map(i);
                 }
                 self.reset_env(i, retry)?;
             } else {
@@ -240,12 +295,9 @@ impl VecEnv {
             )));
         }
         for (i, (env, s)) in state.envs.into_iter().zip(state.slots).enumerate() {
-            let world = self.worlds[s.map].clone();
-            if !Arc::ptr_eq(self.envs[i].world(), &world) {
-                self.envs[i].set_world(world)?;
-            }
-            self.envs[i].restore(env);
             self.slots[i] = s;
+            self.put_world(i)?;
+            self.envs[i].restore(env);
             let d = self.obs_dim;
             self.envs[i].observe(&mut self.obs[i * d..(i + 1) * d]);
         }

@@ -17,7 +17,7 @@ mod output;
 pub mod report;
 pub mod suite;
 mod types;
-pub mod unseen;
+pub use crate::env::unseen;
 
 use std::sync::Arc;
 

@@ -28,7 +28,7 @@ use crate::stats::{median, wilson_interval};
 
 /// File endings a suite folder's maps have (TOML maps, ROS `.yaml` maps, Gazebo worlds);
 /// everything else in the folder (READMEs, licences, `.npy` paths, images) is skipped.
-pub const MAP_EXTENSIONS: [&str; 3] = ["toml", "yaml", "world"];
+pub use crate::sim::maps::MAP_EXTENSIONS;
 
 /// Largest list file read, bytes: a million map paths is far past any suite, and the bound
 /// keeps a wrong argument (a disk image) from filling memory.
@@ -47,16 +47,7 @@ pub const WORST_MAPS: usize = 5;
 /// listed map does not exist, so a typo is found before minutes of evaluation.
 pub fn suite_maps(arg: &Path) -> Result<Vec<PathBuf>> {
     let maps = if arg.is_dir() {
-        let entries = std::fs::read_dir(arg).map_err(|e| Error::io(arg, "cannot list folder", e))?;
-        let mut maps = Vec::new();
-        for entry in entries {
-            let path = entry.map_err(|e| Error::io(arg, "cannot list folder", e))?.path();
-            let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
-            if path.is_file() && MAP_EXTENSIONS.contains(&ext) {
-                maps.push(path);
-            }
-        }
-        maps.sort();
+        let maps = crate::sim::maps::maps_in_folder(arg)?;
         if maps.is_empty() {
             return Err(Error::Usage(format!(
                 "--suite {}: the folder holds no map (files ending in .{}): pass a folder of maps or a list file",

@@ -84,6 +84,25 @@ pub struct MapFile {
     pub obstacles: Vec<Obstacle>,
 }
 
+/// File endings a folder of maps is read by (`eval --suite DIR`, `[map] train = [DIR]`).
+pub const MAP_EXTENSIONS: [&str; 3] = ["toml", "yaml", "world"];
+
+/// The map files in `dir` (endings [`MAP_EXTENSIONS`]), sorted by name; everything else, such
+/// as READMEs and BARN's `path_N.npy`, is skipped. Empty when the folder holds no map.
+pub fn maps_in_folder(dir: &Path) -> Result<Vec<PathBuf>> {
+    let entries = std::fs::read_dir(dir).map_err(|e| Error::io(dir, "cannot list folder", e))?;
+    let mut maps = Vec::new();
+    for entry in entries {
+        let path = entry.map_err(|e| Error::io(dir, "cannot list folder", e))?.path();
+        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+        if path.is_file() && MAP_EXTENSIONS.contains(&ext) {
+            maps.push(path);
+        }
+    }
+    maps.sort();
+    Ok(maps)
+}
+
 /// Text of a built-in map by name (`fe`, `se`, any case), if `name` is one.
 pub fn builtin_map(name: &str) -> Option<&'static str> {
     match name.to_ascii_lowercase().as_str() {

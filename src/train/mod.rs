@@ -37,7 +37,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::ExperimentConfig;
 use crate::env::{EpisodeSummary, Outcome, StepResult};
 use crate::error::{Error, Result};
-use crate::experiment::{EvalPoint, evaluate, load_train_worlds, write_policy};
+use crate::experiment::{EvalPoint, evaluate, load_train_worlds, load_validation_worlds, write_policy};
 use crate::io::write_atomic;
 use crate::rl::ACTION_DIM;
 use crate::rl::replay::{Batch, Transition};
@@ -106,18 +106,23 @@ pub fn train(mut cfg: ExperimentConfig, config_path: &Path, opts: &RunOptions) -
     cfg.validate().map_err(|e| e.in_file(config_path))?;
     // The run directory's config.toml must resume the run from anywhere: it names the maps as
     // they resolve now (absolute paths), and the checkpoint keeps their fingerprints.
-    cfg.map.train = cfg.resolved_train_maps(config_path)?;
+    cfg.resolve_map_lists(config_path)?;
     let worlds = load_train_worlds(&cfg, config_path)?;
-    // Refuse at once a map that cannot supply scenarios, instead of stopping mid-run.
-    for (m, world) in worlds.iter().enumerate() {
+    let val_worlds = load_validation_worlds(&cfg, config_path, &worlds)?;
+    // Refuse at once a map that cannot supply scenarios, instead of stopping mid-run. The
+    // validation maps' streams follow the training maps' so a run without them checks as before.
+    for (m, world) in worlds.iter().chain(if cfg.map.has_validation() { &val_worlds[..] } else { &[] }).enumerate() {
         let mut rng = crate::rng::stream(cfg.seed, "scenario-supply-check", m as u64);
         cfg.scenario.check_supply(world, cfg.robot.radius, &mut rng).map_err(|e| match e {
             Error::Usage(message) => Error::Usage(format!("{}: {message}", config_path.display())),
             other => other,
         })?;
     }
-    let mut trainer =
-        if opts.resume { Trainer::resume(cfg, worlds, &opts.out)? } else { Trainer::fresh(cfg, worlds, &opts.out)? };
+    let mut trainer = if opts.resume {
+        Trainer::resume(cfg, worlds, val_worlds, &opts.out)?
+    } else {
+        Trainer::fresh(cfg, worlds, val_worlds, &opts.out)?
+    };
     trainer.run(opts.quiet, opts.stop.as_deref())
 }
 
@@ -233,7 +238,7 @@ impl Trainer {
             }
             // Evaluate.
             if tc.eval_interval > 0 && crossed(steps, n as u64, tc.eval_interval) {
-                let e = evaluate(&self.agent, &self.cfg, &self.worlds, &self.eval_set, steps)?;
+                let e = evaluate(&self.agent, &self.cfg, &self.val_worlds, &self.eval_set, steps)?;
                 logs.eval(&e)?;
                 self.record_eval(e).map_err(|e| self.stopped(e))?;
             }
@@ -273,7 +278,7 @@ impl Trainer {
         let final_eval = match self.state.last_eval {
             Some(e) if e.step == self.state.steps => e,
             _ => {
-                let e = evaluate(&self.agent, &self.cfg, &self.worlds, &self.eval_set, self.state.steps)?;
+                let e = evaluate(&self.agent, &self.cfg, &self.val_worlds, &self.eval_set, self.state.steps)?;
                 // No periodic evaluation chose a policy (train.eval_interval = 0, or none ran
                 // yet): best.bin is the final policy, rewritten at every end, so a resumed run
                 // never leaves the best.bin of an earlier stop behind.
@@ -334,7 +339,7 @@ mod tests {
 
     fn run_with(cfg: &ExperimentConfig, path: &Path, out: &Path, fault: Option<(Fault, u64)>) -> Result<TrainSummary> {
         let worlds = load_train_worlds(cfg, path)?;
-        let mut t = Trainer::fresh(cfg.clone(), worlds, out)?;
+        let mut t = Trainer::fresh(cfg.clone(), worlds.clone(), worlds, out)?;
         t.fault = fault;
         t.run(true, None)
     }
@@ -393,7 +398,7 @@ mod tests {
         // The kept checkpoint resumes (no fault now) to the end of the run.
         let out = dir.path().join("WeightsBeforeCheckpoint");
         let worlds = load_train_worlds(&cfg, &path).unwrap();
-        let summary = Trainer::resume(cfg.clone(), worlds, &out).unwrap().run(true, None).unwrap();
+        let summary = Trainer::resume(cfg.clone(), worlds.clone(), worlds, &out).unwrap().run(true, None).unwrap();
         assert_eq!(summary.steps, 1200);
         Agent::load(&out.join(BEST_FILE), 11, &cfg.agent).unwrap().check_finite().unwrap();
     }

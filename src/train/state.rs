@@ -13,10 +13,10 @@ use super::{
     escape::{Escape, EscapeSlot},
 };
 use crate::config::ExperimentConfig;
-use crate::env::{Scenario, VecEnv, VecEnvState};
+use crate::env::{VecEnv, VecEnvState};
 use crate::error::{Error, Result};
 use crate::experiment::{
-    EvalPoint, config_from_bundle, config_to_toml, eval_scenarios, map_fingerprints, write_policy,
+    EvalCase, EvalPoint, config_from_bundle, config_to_toml, eval_scenarios, map_fingerprints, write_policy,
 };
 use crate::io::{Bundle, DirLock, remove_stale_temp_files, write_atomic};
 use crate::rl::ACTION_DIM;
@@ -106,17 +106,28 @@ fn first_difference(a: &toml::Value, b: &toml::Value, prefix: &str) -> Option<St
     }
 }
 
+/// The maps' fingerprints a checkpoint keeps: the training maps', then the validation maps'
+/// when they are configured apart (so runs without them keep their old fingerprints).
+fn fingerprints(cfg: &ExperimentConfig, worlds: &[Arc<World>], val_worlds: &[Arc<World>]) -> Vec<u32> {
+    let mut f = map_fingerprints(worlds);
+    if cfg.map.has_validation() {
+        f.extend(map_fingerprints(val_worlds));
+    }
+    f
+}
+
 /// Everything the loop mutates.
 pub(super) struct Trainer {
     pub(super) cfg: ExperimentConfig,
-    pub(super) worlds: Vec<Arc<World>>,
+    /// The worlds `best.bin` is picked on (the training maps when none are configured).
+    pub(super) val_worlds: Vec<Arc<World>>,
     pub(super) agent: Agent,
     pub(super) replay: ReplayBuffer,
     pub(super) noise: ActionNoise,
     pub(super) escape: Escape,
     pub(super) envs: VecEnv,
     pub(super) state: TrainState,
-    pub(super) eval_set: Vec<(usize, Scenario)>,
+    pub(super) eval_set: Vec<EvalCase>,
     pub(super) out: PathBuf,
     /// What a resume repaired in the logs, for the summary.
     pub(super) repairs: Vec<String>,
@@ -128,7 +139,12 @@ pub(super) struct Trainer {
 }
 
 impl Trainer {
-    pub(super) fn fresh(cfg: ExperimentConfig, worlds: Vec<Arc<World>>, out: &Path) -> Result<Self> {
+    pub(super) fn fresh(
+        cfg: ExperimentConfig,
+        worlds: Vec<Arc<World>>,
+        val_worlds: Vec<Arc<World>>,
+        out: &Path,
+    ) -> Result<Self> {
         if out.join(CHECKPOINT_FILE).exists() {
             return Err(Error::Usage(format!(
                 "{} already holds a run: pass --resume {} to continue it, or choose another --out",
@@ -143,7 +159,7 @@ impl Trainer {
         let noise = ActionNoise::new(&cfg.agent.noise, cfg.train.n_envs, ACTION_DIM);
         let envs = Self::make_envs(&cfg, &worlds)?;
         let escape = Escape::new(&cfg.train.escape, &envs.positions());
-        let eval_set = eval_scenarios(&cfg, &worlds)?;
+        let eval_set = eval_scenarios(&cfg, &val_worlds)?;
         // Created (with its parents) only after everything that can fail on the config and the
         // maps has succeeded, so a refused run leaves no empty directory behind.
         std::fs::create_dir_all(out).map_err(|e| Error::io(out, "cannot create run directory", e))?;
@@ -167,7 +183,7 @@ impl Trainer {
             last_eval: None,
             best_eval: None,
             interval: Interval::default(),
-            maps: map_fingerprints(&worlds),
+            maps: fingerprints(&cfg, &worlds, &val_worlds),
         };
         write_atomic(&out.join(CONFIG_FILE), config_to_toml(&cfg)?.as_bytes())?;
         for log in LOGS {
@@ -175,7 +191,7 @@ impl Trainer {
         }
         Ok(Self {
             cfg,
-            worlds,
+            val_worlds,
             agent,
             replay,
             noise,
@@ -204,7 +220,12 @@ impl Trainer {
         )
     }
 
-    pub(super) fn resume(cfg: ExperimentConfig, worlds: Vec<Arc<World>>, out: &Path) -> Result<Self> {
+    pub(super) fn resume(
+        cfg: ExperimentConfig,
+        worlds: Vec<Arc<World>>,
+        val_worlds: Vec<Arc<World>>,
+        out: &Path,
+    ) -> Result<Self> {
         let lock = DirLock::acquire(out, "train")?;
         let path = out.join(CHECKPOINT_FILE);
         // Partial files of a run killed while writing; the rename never happened, so the
@@ -239,10 +260,10 @@ impl Trainer {
         }
         let state: TrainState = serde_json::from_slice(state_bytes)
             .map_err(|e| Error::checkpoint(&path, format!("part train.state does not parse: {e}")))?;
-        if state.maps != map_fingerprints(&worlds) {
+        if state.maps != fingerprints(&cfg, &worlds, &val_worlds) {
             return Err(Error::checkpoint(
                 &path,
-                "the training maps differ from the ones this run was trained on (a map file was edited or a path now points elsewhere); an exact resume needs the same maps",
+                "the training or validation maps differ from the ones this run was trained on (a map file was edited, a path now points elsewhere, or a folder holds other maps); an exact resume needs the same maps",
             ));
         }
         let replay = match bundle.get("train.replay") {
@@ -279,12 +300,12 @@ impl Trainer {
                 Error::checkpoint(&path, "the saved escape exploration state does not match train.n_envs")
             })?
         };
-        let eval_set = eval_scenarios(&cfg, &worlds)?;
+        let eval_set = eval_scenarios(&cfg, &val_worlds)?;
         let mut repairs = adjusted;
         repairs.extend(truncate_logs(out, state.steps)?);
         Ok(Self {
             cfg,
-            worlds,
+            val_worlds,
             agent,
             replay,
             noise,

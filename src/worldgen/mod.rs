@@ -252,6 +252,50 @@ pub fn generate(kind: WorldKind, seed: u64, params: &GenParams, name: &str) -> R
     )))
 }
 
+/// Most worlds one `map generate --count` writes.
+pub const MAX_FAMILY: u64 = 100_000;
+
+/// The name of the world of `kind` and `seed` in a family: `forest-17`, the file `forest-17.toml`
+/// (and the name `[map] generate` gives the same world in training).
+pub fn family_name(kind: WorldKind, seed: u64) -> String {
+    format!("{}-{seed}", kind.name())
+}
+
+/// Writes the worlds of `kind` for seeds `first` to `first + count - 1` into the folder `dir`
+/// (created when missing) as `KIND-SEED.toml`, each the file `map generate --seed SEED` writes
+/// but named for the family. Refuses a folder that already holds one of those files, so a
+/// suite is never half overwritten.
+pub fn write_family(
+    kind: WorldKind,
+    first: u64,
+    count: u64,
+    params: &GenParams,
+    dir: &Path,
+) -> Result<Vec<(std::path::PathBuf, Generated)>> {
+    if count == 0 || count > MAX_FAMILY {
+        return Err(Error::Usage(format!("map generate --count {count}: must be 1 to {MAX_FAMILY}")));
+    }
+    let Some(end) = first.checked_add(count) else {
+        return Err(Error::Usage(format!("map generate --seed {first} --count {count}: the seeds run past 2^64")));
+    };
+    let paths: Vec<_> = (first..end).map(|seed| dir.join(format!("{}.toml", family_name(kind, seed)))).collect();
+    if let Some(p) = paths.iter().find(|p| p.exists()) {
+        return Err(Error::Usage(format!(
+            "map generate --out {}: {} already exists: write the suite into a new folder or remove the old one",
+            dir.display(),
+            p.display()
+        )));
+    }
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, "cannot create the suite folder", e))?;
+    let mut out = Vec::with_capacity(paths.len());
+    for (seed, path) in (first..end).zip(paths) {
+        let g = generate(kind, seed, params, &family_name(kind, seed))?;
+        crate::io::write_atomic(&path, g.toml.as_bytes())?;
+        out.push((path, g));
+    }
+    Ok(out)
+}
+
 /// The TOML text of a draft, in the style of `configs/maps/fe.toml`.
 fn render(kind: WorldKind, seed: u64, attempt: u64, p: &GenParams, name: &str, d: &Draft) -> String {
     use std::fmt::Write;

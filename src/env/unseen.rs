@@ -8,9 +8,11 @@
 
 use rand::Rng;
 
+use super::DistanceField;
 use crate::error::{Error, Result};
+use crate::planning::astar::OccupancyGrid;
 use crate::planning::{Path, ReferenceConfig, reference_path};
-use crate::sim::geometry::{CONTACT_TOLERANCE, Real, Vector};
+use crate::sim::geometry::{CONTACT_TOLERANCE, Point, Real, Vector};
 use crate::sim::world::{Obstacle, World};
 
 /// Circle radii and box half-sides are drawn from this range, metres: a chair leg to a box,
@@ -72,6 +74,51 @@ pub fn place<R: Rng + ?Sized>(
     )))
 }
 
+/// Grid cell side of the way-through check of training's unseen obstacles, metres.
+pub const TRAINING_GRID: Real = 0.1;
+/// Candidate sets training tries for each number of obstacles before trying one fewer.
+const TRAINING_SETS: usize = 10;
+
+/// The unseen obstacles of one training or validation episode from `start` to `goal` on
+/// `known` (`scenario.unseen`, `scenario.unseen_share`): none with probability
+/// `1 - share`, else 1 to `most` of them (uniform), placed as [`place`] places them along a way
+/// from start to goal. Where that many leave no way through, fewer; where start and goal are
+/// not joined, none. Draws nothing from `rng` when `most` is 0, so configs without unseen
+/// obstacles keep their scenario streams.
+///
+/// Unlike [`place`], the route and the check that a way is left come from a
+/// [`TRAINING_GRID`] grid, not the exact shortest path: on a maze of walls the exact search
+/// took about 0.2 s a placement, longer than the episode it serves. A rare set the grid lets
+/// pass but the exact geometry closes makes one episode a robot cannot finish.
+pub fn draw_for_episode<R: Rng + ?Sized>(
+    known: &World,
+    radius: Real,
+    start: &Point,
+    goal: &Point,
+    most: usize,
+    share: Real,
+    rng: &mut R,
+) -> Result<Vec<Obstacle>> {
+    if most == 0 || rng.random::<Real>() >= share {
+        return Ok(Vec::new());
+    }
+    let n = rng.random_range(1..=most);
+    let field = |world: &World| -> Result<DistanceField> {
+        Ok(DistanceField::new(&OccupancyGrid::new(world, radius, TRAINING_GRID)?.into(), goal))
+    };
+    let Some(points) = field(known)?.descend(start, goal) else { return Ok(Vec::new()) };
+    let route = Path::new(points);
+    for k in (1..=n).rev() {
+        for _ in 0..TRAINING_SETS {
+            let Some(set) = draw_set(known, radius, &route, k, rng) else { continue };
+            if field(&driven_world(known, &set)?)?.reaches(start) {
+                return Ok(set);
+            }
+        }
+    }
+    Ok(Vec::new())
+}
+
 /// One candidate set, or `None` when an obstacle found no place.
 fn draw_set<R: Rng + ?Sized>(
     known: &World,
@@ -82,7 +129,7 @@ fn draw_set<R: Rng + ?Sized>(
 ) -> Option<Vec<Obstacle>> {
     let (start, goal) = (route.start()?, route.end()?);
     let length = route.length();
-    let mut set: Vec<(Obstacle, crate::sim::geometry::Point, Real)> = Vec::with_capacity(n);
+    let mut set: Vec<(Obstacle, Point, Real)> = Vec::with_capacity(n);
     'next: for _ in 0..n {
         for _ in 0..DRAWS_PER_OBSTACLE {
             let s = rng.random::<Real>() * length;
@@ -130,7 +177,6 @@ mod tests {
     use rand::SeedableRng;
 
     use super::*;
-    use crate::sim::geometry::Point;
 
     #[test]
     fn obstacles_sit_on_the_route_away_from_the_ends_and_leave_a_way() {
@@ -160,6 +206,36 @@ mod tests {
             let mut again = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
             assert_eq!(place(&map.world, 0.2, &route, 4, &cfg, &mut again).unwrap(), set);
         }
+    }
+
+    #[test]
+    fn training_draws_leave_a_way_and_draw_nothing_when_off() {
+        use rand::Rng;
+        let map = crate::sim::maps::load_map(std::path::Path::new("fe")).unwrap();
+        let (start, goal) = (map.start.unwrap(), map.goal.unwrap());
+        // Off: no obstacle and the stream untouched, so configs without them keep their draws.
+        let mut a = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let mut b = a.clone();
+        assert!(draw_for_episode(&map.world, 0.2, &start, &goal, 0, 1.0, &mut a).unwrap().is_empty());
+        assert_eq!(a.random::<u64>(), b.random::<u64>());
+        let mut counts = [0usize; 4];
+        for seed in 0..24 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let set = draw_for_episode(&map.world, 0.2, &start, &goal, 3, 1.0, &mut rng).unwrap();
+            counts[set.len()] += 1;
+            let world = map.world.with_extra_obstacles(&set).unwrap();
+            assert!(world.is_free(&start, 0.2) && world.is_free(&goal, 0.2), "seed {seed}: {set:?}");
+            // The grid check leaves a way the exact planner finds too.
+            let plan = reference_path(&world, 0.2, &start, &goal, &ReferenceConfig::default()).unwrap();
+            assert!(plan.status.is_solved(), "seed {seed}: {set:?} closes the way");
+            let mut again = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            assert_eq!(draw_for_episode(&map.world, 0.2, &start, &goal, 3, 1.0, &mut again).unwrap(), set);
+        }
+        assert_eq!(counts[0], 0, "share 1 always places some: {counts:?}");
+        assert!(counts[1] > 0 && counts[3] > 0, "1 to 3 obstacles: {counts:?}");
+        // Share 0: none.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        assert!(draw_for_episode(&map.world, 0.2, &start, &goal, 3, 0.0, &mut rng).unwrap().is_empty());
     }
 
     #[test]

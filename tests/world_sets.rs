@@ -1,0 +1,180 @@
+//! Training on a distribution of worlds (issue 15): folders of maps, generated families,
+//! validation worlds held out, unseen obstacles in training episodes; and `map generate
+//! --count`, which writes the same worlds as files.
+
+use std::path::Path;
+
+use prm_ddpg::config::ExperimentConfig;
+use prm_ddpg::experiment::{load_train_worlds, load_validation_worlds, map_fingerprints};
+use prm_ddpg::io::Bundle;
+use prm_ddpg::train::{RunOptions, train};
+
+mod common;
+
+use common::{experiment, fails_with, succeeds};
+
+/// The small experiment on a folder of two maps and three generated forests, picking best.bin
+/// on two generated rooms worlds, with unseen obstacles and random map order.
+fn many_worlds(dir: &Path) -> std::path::PathBuf {
+    let maps = dir.join("maps");
+    std::fs::create_dir_all(&maps).unwrap();
+    std::fs::write(maps.join("a.toml"), "name = \"a\"\nwidth = 10.0\nheight = 10.0\n").unwrap();
+    std::fs::write(
+        maps.join("b.toml"),
+        "name = \"b\"\nwidth = 10.0\nheight = 8.0\n[[obstacles]]\ncircle = { center = [5.0, 4.0], radius = 1.0 }\n",
+    )
+    .unwrap();
+    std::fs::write(maps.join("README.md"), "not a map").unwrap();
+    let body = common::small_experiment(&["train.eval_interval = 600", "train.eval_scenarios = 8"])
+        .replace(
+            "train = [\"open.toml\"]",
+            "train = [\"maps\"]\n\
+             generate = [{ kind = \"forest\", seeds = [0, 3], width = 10.0, height = 10.0 }]\n\
+             validation_generate = [{ kind = \"rooms\", seeds = [100, 102], width = 12.0, height = 10.0 }]",
+        )
+        .replace("[env]", "unseen = 2\nunseen_share = 0.8\nmap_order = \"random\"\n[env]");
+    experiment(dir, &body)
+}
+
+fn run(cfg_path: &Path, out: &Path, resume: bool, edit: impl FnOnce(&mut ExperimentConfig)) {
+    let mut cfg = ExperimentConfig::load(cfg_path).unwrap();
+    edit(&mut cfg);
+    train(cfg, cfg_path, &RunOptions { out: out.to_path_buf(), resume, quiet: true, stop: None }).unwrap();
+}
+
+fn actor(dir: &Path) -> Vec<u8> {
+    Bundle::read(&dir.join("checkpoint.bin")).unwrap().get("agent.actor").unwrap().to_vec()
+}
+
+#[test]
+fn many_worlds_with_unseen_obstacles_train_reproducibly_and_resume_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg_path = many_worlds(dir.path());
+    let cfg = ExperimentConfig::load(&cfg_path).unwrap();
+    let worlds = load_train_worlds(&cfg, &cfg_path).unwrap();
+    // The folder's two maps (not its README), then the three forests.
+    let names: Vec<&str> = worlds.iter().map(|w| w.name()).collect();
+    assert_eq!(names, ["a", "b", "forest-0", "forest-1", "forest-2"]);
+    let val = load_validation_worlds(&cfg, &cfg_path, &worlds).unwrap();
+    assert_eq!(val.iter().map(|w| w.name()).collect::<Vec<_>>(), ["rooms-100", "rooms-101"]);
+
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    run(&cfg_path, &a, false, |_| {});
+    run(&cfg_path, &b, false, |c| c.train.max_steps = 600);
+    run(&cfg_path, &b, true, |_| {});
+    let parts = |d: &Path| {
+        let bundle = Bundle::read(&d.join("checkpoint.bin")).unwrap();
+        let mut names: Vec<String> =
+            bundle.names().into_iter().map(String::from).filter(|n| n != "train.config").collect();
+        names.sort();
+        names.into_iter().map(|n| (n.clone(), bundle.get(&n).unwrap().to_vec())).collect::<Vec<_>>()
+    };
+    for ((name, x), (_, y)) in parts(&a).iter().zip(&parts(&b)) {
+        assert!(x == y, "part {name} differs between the straight run and the resumed one");
+    }
+    for log in ["episodes.csv", "eval.csv"] {
+        let (x, y) = (std::fs::read_to_string(a.join(log)).unwrap(), std::fs::read_to_string(b.join(log)).unwrap());
+        assert_eq!(x, y, "{log}");
+    }
+    // Random order is not the turn order: the maps of the episodes differ.
+    let maps = |d: &Path| -> Vec<String> {
+        let text = std::fs::read_to_string(d.join("episodes.csv")).unwrap();
+        let col = text.lines().next().unwrap().split(',').position(|c| c == "map").unwrap();
+        text.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().to_string()).collect()
+    };
+    let t = dir.path().join("t");
+    run(&cfg_path, &t, false, |c| c.scenario.map_order = prm_ddpg::env::MapOrder::Turn);
+    assert_ne!(maps(&a), maps(&t));
+    let visited: std::collections::BTreeSet<String> = maps(&a).into_iter().collect();
+    assert!(visited.len() >= 4, "random order visited only maps {visited:?}");
+    // The unseen obstacles and the order took part: without them the same seed learns other
+    // weights.
+    let c = dir.path().join("c");
+    run(&cfg_path, &c, false, |c| c.scenario.unseen = 0);
+    assert_ne!(actor(&a), actor(&c));
+    // A resume whose validation worlds changed is refused.
+    let e = train(
+        {
+            let mut c = ExperimentConfig::load(&cfg_path).unwrap();
+            c.map.validation_generate[0].seeds = [200, 202];
+            c
+        },
+        &cfg_path,
+        &RunOptions { out: b.clone(), resume: true, quiet: true, stop: None },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("map.validation_generate"), "{e}");
+}
+
+#[test]
+fn world_lists_that_cannot_be_held_out_or_read_are_refused_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = common::small_experiment(&[]);
+    let cases: [(&str, &[&str]); 6] = [
+        ("generate = [{ kind = \"swamp\", seeds = [0, 3] }]", &["map.generate[0].kind", "swamp", "forest"]),
+        ("generate = [{ kind = \"forest\", seeds = [5, 5] }]", &["map.generate[0].seeds", "first < end"]),
+        ("generate = [{ kind = \"forest\", seeds = [0, 3], density = 5.0 }]", &["map.generate[0].density"]),
+        (
+            "generate = [{ kind = \"maze\", seeds = [0, 10] }]\nvalidation_generate = [{ kind = \"maze\", seeds = [9, 12] }]",
+            &["map.validation_generate[0].seeds", "overlaps", "held out"],
+        ),
+        ("validation = [\"open.toml\"]", &["map.validation", "also a training map"]),
+        ("generate = [{ kind = \"forest\", seeds = [0, 3], colour = 1 }]", &["colour"]),
+    ];
+    for (i, (extra, needles)) in cases.iter().enumerate() {
+        let sub = dir.path().join(format!("case{i}"));
+        std::fs::create_dir_all(&sub).unwrap();
+        let body = base.replace("train = [\"open.toml\"]", &format!("train = [\"open.toml\"]\n{extra}"));
+        let cfg = experiment(&sub, &body);
+        let out = sub.join("run");
+        let mut args = vec!["train", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()];
+        args.push("--quiet");
+        fails_with(&args, needles);
+        assert!(!out.exists(), "a refused run left {}", out.display());
+    }
+    // Nothing to train on, and a folder without maps.
+    let sub = dir.path().join("empty");
+    std::fs::create_dir_all(sub.join("nothing")).unwrap();
+    for (list, needles) in
+        [("[]", &["map.train", "at least one map"][..]), ("[\"nothing\"]", &["nothing", "holds no map"])]
+    {
+        let cfg = experiment(&sub, &base.replace("train = [\"open.toml\"]", &format!("train = {list}")));
+        let out = sub.join("run");
+        fails_with(&["train", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"], needles);
+    }
+}
+
+#[test]
+fn map_generate_count_writes_the_family_training_generates() {
+    let dir = tempfile::tempdir().unwrap();
+    let suite = dir.path().join("suite");
+    let s = suite.to_str().unwrap();
+    let said = succeeds(&["map", "generate", "--kind", "maze", "--seed", "5", "--count", "3", "--out", s]);
+    assert!(said.contains("wrote 3 maze worlds"), "{said}");
+    let mut files: Vec<String> =
+        std::fs::read_dir(&suite).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    files.sort();
+    assert_eq!(files, ["maze-5.toml", "maze-6.toml", "maze-7.toml"]);
+    // Each file is what the single-world command writes under that name.
+    let single = dir.path().join("single").join("maze-6.toml");
+    std::fs::create_dir_all(single.parent().unwrap()).unwrap();
+    succeeds(&["map", "generate", "--kind", "maze", "--seed", "6", "--out", single.to_str().unwrap()]);
+    assert_eq!(std::fs::read(&single).unwrap(), std::fs::read(suite.join("maze-6.toml")).unwrap());
+    // A second family into the same folder is refused and changes nothing.
+    let before = std::fs::read(suite.join("maze-7.toml")).unwrap();
+    fails_with(&["map", "generate", "--kind", "maze", "--seed", "7", "--count", "2", "--out", s], &["already exists"]);
+    assert_eq!(std::fs::read(suite.join("maze-7.toml")).unwrap(), before);
+    // Training on the folder and on the family sees the same worlds.
+    let by_folder = experiment(dir.path(), &common::small_experiment(&["map.train = [\"suite\"]"]));
+    let cfg = ExperimentConfig::load(&by_folder).unwrap();
+    let folder = load_train_worlds(&cfg, &by_folder).unwrap();
+    let family = experiment(
+        dir.path(),
+        &common::small_experiment(&["map.train = []"])
+            .replace("train = []", "train = []\ngenerate = [{ kind = \"maze\", seeds = [5, 8] }]"),
+    );
+    let cfg = ExperimentConfig::load(&family).unwrap();
+    let generated = load_train_worlds(&cfg, &family).unwrap();
+    assert_eq!(map_fingerprints(&folder), map_fingerprints(&generated));
+}
