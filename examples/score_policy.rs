@@ -32,7 +32,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         rollout_scenarios(&make_env(&cfg, world.clone())?, &scenarios, steps, false, |o, k| agent.act(o, k))?;
     let (s, c, t) = outcome_rates(&rollouts);
     let mut times: Vec<f64> =
-        rollouts.iter().filter(|r| r.outcome == Outcome::Goal).map(|r| r.steps as f64 * cfg.robot.dt).collect();
+        rollouts.iter().filter(|r| r.outcome == Outcome::Arrived).map(|r| r.steps as f64 * cfg.robot.dt).collect();
     times.sort_by(f64::total_cmp);
     let median = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
     println!(
@@ -45,7 +45,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         scenarios.iter().map(|sc| world.segment_free(&sc.start.position(), &sc.goal, cfg.robot.radius)).collect();
     for visible in [true, false] {
         let group: Vec<_> = rollouts.iter().zip(&sight).filter(|(_, v)| **v == visible).map(|(r, _)| r).collect();
-        let ok = group.iter().filter(|r| r.outcome == Outcome::Goal).count();
+        let ok = group.iter().filter(|r| r.outcome == Outcome::Arrived).count();
         println!(
             "  goal {} from the start: {ok}/{} reached",
             if visible { "in sight" } else { "out of sight" },
@@ -53,7 +53,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
     }
     for (i, (r, sc)) in rollouts.iter().zip(&scenarios).enumerate() {
-        if r.outcome != Outcome::Goal {
+        if r.outcome != Outcome::Arrived {
             println!(
                 "  failed {i}: {:?} after {} steps and {:.1} m, start ({:.2}, {:.2}, {:.2}) goal ({:.2}, {:.2}), {:.1} m apart, {}",
                 r.outcome,

@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use prm_ddpg::config::ExperimentConfig;
 use prm_ddpg::drive::DriveLimits;
-use prm_ddpg::drive::DriveOutcome;
+use prm_ddpg::drive::Outcome;
 use prm_ddpg::drive::dwa::{Dwa, DwaConfig};
 use prm_ddpg::drive::follower::{WaypointDrive, drive_waypoints_with};
 use prm_ddpg::planning::{Prm, PrmConfig, ReferenceConfig, reference_path};
@@ -63,7 +63,7 @@ fn dwa_drives_the_paper_queries_to_the_goal() {
         let nav = DriveLimits::default();
         // On the shortest path, as the `dwa` method.
         let (out, _) = drive(&map.world, &map.world, pose, &[goal], Some(&route), &DwaConfig::default(), &nav);
-        assert_eq!(out.drive.outcome, DriveOutcome::Arrived, "{name}: dwa after {} s", out.drive.time_s);
+        assert_eq!(out.drive.outcome, Outcome::Arrived, "{name}: dwa after {} s", out.drive.time_s);
         assert!(min_gap(&map.world, &out) >= 0.0, "{name}");
         // Through PRM waypoints, as `prm-dwa` (the planners' 0.15 m margin).
         let mut rng = ChaCha8Rng::seed_from_u64(0);
@@ -71,7 +71,7 @@ fn dwa_drives_the_paper_queries_to_the_goal() {
         let plan = prm.query(&start, &goal, &mut rng);
         let wps = plan.path.expect("PRM solves the query").points;
         let (out, _) = drive(&map.world, &map.world, pose, &wps, None, &DwaConfig::default(), &nav);
-        assert_eq!(out.drive.outcome, DriveOutcome::Arrived, "{name}: prm-dwa after {} s", out.drive.time_s);
+        assert_eq!(out.drive.outcome, Outcome::Arrived, "{name}: prm-dwa after {} s", out.drive.time_s);
         assert!(!out.switches.is_empty());
     }
 }
@@ -87,7 +87,7 @@ fn an_unmapped_box_on_the_way_is_steered_around_or_stopped_at() {
     let route = [start.position(), goal];
     for route in [Some(&route[..]), None] {
         let (out, _) = drive(&known, &boxed, start, &[goal], route, &DwaConfig::default(), &nav);
-        assert_eq!(out.drive.outcome, DriveOutcome::Arrived, "route {route:?}");
+        assert_eq!(out.drive.outcome, Outcome::Arrived, "route {route:?}");
         assert!(min_gap(&boxed, &out) > 0.0);
         // It did leave the straight line to pass the box.
         assert!(out.drive.trajectory.iter().any(|p| (p.y - 5.0).abs() > 0.6 + 0.2));
@@ -96,7 +96,7 @@ fn an_unmapped_box_on_the_way_is_steered_around_or_stopped_at() {
     let walled = known.with_extra_obstacles(&[Obstacle::Rect { min: [4.5, 0.0], max: [5.0, 10.0] }]).expect("world");
     let nav = DriveLimits { time_limit_s: 40.0, ..DriveLimits::default() };
     let (out, escapes) = drive(&known, &walled, start, &[goal], Some(&route), &DwaConfig::default(), &nav);
-    assert_eq!(out.drive.outcome, DriveOutcome::TimedOut);
+    assert_eq!(out.drive.outcome, Outcome::TimedOut);
     assert!(min_gap(&walled, &out) > 0.0);
     assert!(out.drive.trajectory.iter().all(|p| p.x < 4.5 - 0.2));
     // Stuck before the wall, it tried to recover.
@@ -104,7 +104,7 @@ fn an_unmapped_box_on_the_way_is_steered_around_or_stopped_at() {
     // With recovery off it still never touches the wall.
     let still = DwaConfig { stuck_window_s: 0.0, ..DwaConfig::default() };
     let (out, escapes) = drive(&known, &walled, start, &[goal], Some(&route), &still, &nav);
-    assert_eq!((out.drive.outcome, escapes), (DriveOutcome::TimedOut, 0));
+    assert_eq!((out.drive.outcome, escapes), (Outcome::TimedOut, 0));
     assert!(min_gap(&walled, &out) > 0.0);
 }
 
@@ -123,7 +123,7 @@ fn the_map_layer_and_a_dense_lidar_see_what_seven_beams_miss() {
         DwaConfig { beams: 360, ..DwaConfig::default() },
     ] {
         let (out, _) = drive(&known, &known, start, &[goal], Some(&route), &cfg, &nav);
-        assert_eq!(out.drive.outcome, DriveOutcome::Arrived, "{cfg:?}");
+        assert_eq!(out.drive.outcome, Outcome::Arrived, "{cfg:?}");
         assert!(min_gap(&known, &out) > 0.0);
     }
 }

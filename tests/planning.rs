@@ -5,7 +5,7 @@
 use std::path::Path as FsPath;
 use std::time::{Duration, Instant};
 
-use prm_ddpg::drive::{DriveLimits, DriveOutcome, PursuitConfig, pursue};
+use prm_ddpg::drive::{DriveLimits, Outcome, PursuitConfig, pursue};
 use prm_ddpg::planning::*;
 use prm_ddpg::sim::geometry::{Point, Real};
 use prm_ddpg::sim::maps::{Map, load_map};
@@ -412,7 +412,7 @@ fn pursuit_drives_a_straight_path_to_the_goal() {
     let w = open_world();
     let path = Path::new(pts(&[(1.0, 5.0), (9.0, 5.0)]));
     let d = pursue(&w, &robot(), &path, path.start_pose().unwrap(), &PursuitConfig::default(), &DriveLimits::default());
-    assert_eq!(d.outcome, DriveOutcome::Arrived);
+    assert_eq!(d.outcome, Outcome::Arrived);
     // It stops at the goal tolerance: 8 m - 0.2 m at 0.3 m/s, within one step.
     assert!((d.length - 7.8).abs() <= 0.03 + 1e-9, "{}", d.length);
     let t = d.arrival_time().unwrap();
@@ -427,7 +427,7 @@ fn pursuit_drives_an_l_past_an_obstacle_without_collision() {
     let w = World::new("l", 10.0, 10.0, vec![Obstacle::Rect { min: [0.0, 2.2], max: [6.8, 10.0] }]).unwrap();
     let path = Path::new(pts(&[(1.0, 1.0), (8.0, 1.0), (8.0, 9.0)]));
     let d = pursue(&w, &robot(), &path, path.start_pose().unwrap(), &PursuitConfig::default(), &DriveLimits::default());
-    assert_eq!(d.outcome, DriveOutcome::Arrived, "ended at {:?}", d.trajectory.last());
+    assert_eq!(d.outcome, Outcome::Arrived, "ended at {:?}", d.trajectory.last());
     assert!(!d.collided());
     let driven = d.path();
     assert!(driven.min_clearance(&w) >= R);
@@ -444,13 +444,13 @@ fn pursuit_reports_collision_and_time_out() {
     let w = World::new("wall", 10.0, 10.0, vec![Obstacle::Rect { min: [4.0, 0.0], max: [5.0, 10.0] }]).unwrap();
     let path = Path::new(pts(&[(1.0, 5.0), (9.0, 5.0)]));
     let d = pursue(&w, &robot(), &path, path.start_pose().unwrap(), &PursuitConfig::default(), &DriveLimits::default());
-    assert_eq!(d.outcome, DriveOutcome::Collided);
+    assert_eq!(d.outcome, Outcome::Collided);
     let last = d.trajectory.last().unwrap();
     assert!(last.x > 3.7 && last.x < 3.9, "{last:?}");
     // Too little time.
     let short = DriveLimits { time_limit_s: 5.0, ..DriveLimits::default() };
     let d = pursue(&open_world(), &robot(), &path, path.start_pose().unwrap(), &PursuitConfig::default(), &short);
-    assert_eq!(d.outcome, DriveOutcome::TimedOut);
+    assert_eq!(d.outcome, Outcome::TimedOut);
     assert!((d.time_s - 5.0).abs() < 1e-9);
     // Starting backwards: it turns round and still arrives.
     let d = pursue(
@@ -461,7 +461,7 @@ fn pursuit_reports_collision_and_time_out() {
         &PursuitConfig::default(),
         &DriveLimits::default(),
     );
-    assert_eq!(d.outcome, DriveOutcome::Arrived);
+    assert_eq!(d.outcome, Outcome::Arrived);
 }
 
 #[test]

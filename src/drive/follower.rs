@@ -10,9 +10,10 @@
 use serde::{Deserialize, Serialize};
 
 use super::{Drive, DriveLimits, Stepped, run_loop};
-use crate::env::{NavEnv, Outcome};
+use crate::env::NavEnv;
 use crate::error::{FieldError, Result};
 use crate::sim::geometry::{Point, Real};
+use crate::sim::outcome::Outcome;
 use crate::sim::robot::{Pose, wrap_angle};
 use crate::sim::world::World;
 use crate::validate::{self, Validate};
@@ -216,7 +217,7 @@ pub fn drive_waypoints_with<C: LocalController + ?Sized>(
         Ok(Stepped {
             pose: env.pose(),
             distance: env.state().prev_cmd.0 * dt,
-            collided: result.outcome == Outcome::Collision,
+            collided: result.outcome == Some(Outcome::Collided),
         })
     })?;
     Ok(WaypointDrive { drive, switches, turn_steps })
@@ -227,7 +228,6 @@ mod tests {
     use std::sync::Arc;
 
     use super::*;
-    use crate::drive::DriveOutcome;
 
     /// The default drive limits.
     const LIMITS: DriveLimits = DriveLimits { goal_tolerance: 0.2, time_limit_s: 300.0, turn_in_place_deg: 90.0 };
@@ -266,7 +266,7 @@ mod tests {
         let wps = [Point::new(4.0, 2.0), Point::new(4.0, 5.0), Point::new(7.0, 5.0)];
         let out =
             drive_waypoints(&mut env_on(&world), &world, &wps, Pose::new(1.0, 2.0, 0.0), &cfg, &LIMITS, steer).unwrap();
-        assert_eq!(out.drive.outcome, DriveOutcome::Arrived, "{:?}", out.drive.time_s);
+        assert_eq!(out.drive.outcome, Outcome::Arrived, "{:?}", out.drive.time_s);
         let taken: Vec<usize> = out.switches.iter().map(|s| s.waypoint).collect();
         assert_eq!(taken, vec![1, 2]);
         assert!(out.switches.iter().all(|s| s.reason == SwitchReason::Reached));
@@ -291,7 +291,7 @@ mod tests {
         let start = Pose::new(1.0, 8.0, -std::f64::consts::FRAC_PI_2);
         let out =
             drive_waypoints(&mut env_on(&world), &world, &wps, start, &NavConfig::default(), &LIMITS, steer).unwrap();
-        assert_eq!(out.drive.outcome, DriveOutcome::Arrived);
+        assert_eq!(out.drive.outcome, Outcome::Arrived);
         // From the start, (3, 1.5) is visible past (2, 5): skipped at step 0.
         assert_eq!(out.switches[0], Switch { step: 0, waypoint: 1, reason: SwitchReason::LineOfSight });
         // Every line-of-sight switch was made with the new waypoint really visible.
@@ -306,7 +306,7 @@ mod tests {
         // Skipping made the drive shorter than visiting every waypoint.
         let cfg = NavConfig { line_of_sight: false, ..NavConfig::default() };
         let all = drive_waypoints(&mut env_on(&world), &world, &wps, start, &cfg, &LIMITS, steer).unwrap();
-        assert_eq!(all.drive.outcome, DriveOutcome::Arrived);
+        assert_eq!(all.drive.outcome, Outcome::Arrived);
         assert!(out.drive.length < all.drive.length - 0.5, "{} vs {}", out.drive.length, all.drive.length);
     }
 
@@ -318,7 +318,7 @@ mod tests {
         let wps = [Point::new(8.0, 8.0)];
         let out =
             drive_waypoints(&mut env_on(&world), &world, &wps, Pose::new(1.0, 1.0, 0.0), &cfg, &lim, steer).unwrap();
-        assert_eq!(out.drive.outcome, DriveOutcome::TimedOut);
+        assert_eq!(out.drive.outcome, Outcome::TimedOut);
         assert_eq!(out.drive.trajectory.len(), 21);
         assert!((out.drive.time_s - 2.0).abs() < 1e-9);
         // The environment's own 5-step limit did not cut the drive short.
@@ -339,7 +339,7 @@ mod tests {
         let start = Pose::new(5.0, 5.0, 0.0);
         let out =
             drive_waypoints(&mut env_on(&world), &world, &wps, start, &NavConfig::default(), &LIMITS, watched).unwrap();
-        assert_eq!(out.drive.outcome, DriveOutcome::Arrived);
+        assert_eq!(out.drive.outcome, Outcome::Arrived);
         // From facing away (180 degrees off) to 90 degrees off at 1 rad/s, 0.1 s a step; then
         // the policy turns the rest of the way itself.
         let expected = ((180.0f64 - 90.0).to_radians() / 0.1).ceil() as usize;
@@ -375,7 +375,7 @@ mod tests {
             steer,
         )
         .unwrap();
-        assert_eq!(out.drive.outcome, DriveOutcome::Collided);
+        assert_eq!(out.drive.outcome, Outcome::Collided);
         let last = out.drive.trajectory.last().unwrap().position();
         assert!((3.6..=4.0).contains(&last.x), "{last:?}");
         assert!(out.drive.trajectory[0].theta.abs() < 1e-12);

@@ -20,34 +20,13 @@ use crate::planning::Path;
 use crate::sim::geometry::{Point, Real};
 use crate::sim::robot::Pose;
 
+pub use crate::sim::outcome::Outcome;
 pub use dwa::{Dwa, DwaConfig};
 pub use follower::{
     LocalController, NavConfig, Switch, SwitchReason, WaypointDrive, drive_waypoints, drive_waypoints_with,
 };
 pub use limits::DriveLimits;
 pub use pursuit::{PursuitConfig, pursue};
-
-/// How a drive ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum DriveOutcome {
-    /// The robot came within the goal tolerance without colliding.
-    Arrived,
-    /// The robot's disc hit an obstacle or the wall (the trajectory ends with that step).
-    Collided,
-    /// The time limit passed first.
-    TimedOut,
-}
-
-impl std::fmt::Display for DriveOutcome {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            DriveOutcome::Arrived => "arrived",
-            DriveOutcome::Collided => "collided",
-            DriveOutcome::TimedOut => "timed_out",
-        })
-    }
-}
 
 /// A simulated drive along a route.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -59,18 +38,18 @@ pub struct Drive {
     /// Simulated time driven, seconds.
     pub time_s: Real,
     /// How it ended.
-    pub outcome: DriveOutcome,
+    pub outcome: Outcome,
 }
 
 impl Drive {
     /// Arrival time, seconds, if the robot arrived.
     pub fn arrival_time(&self) -> Option<Real> {
-        (self.outcome == DriveOutcome::Arrived).then_some(self.time_s)
+        (self.outcome == Outcome::Arrived).then_some(self.time_s)
     }
 
     /// Whether the drive ended in a collision.
     pub fn collided(&self) -> bool {
-        self.outcome == DriveOutcome::Collided
+        self.outcome == Outcome::Collided
     }
 
     /// The driven positions as a path (for metrics and pictures).
@@ -110,22 +89,22 @@ pub fn run_loop<E>(
     let finish =
         |trajectory, length, steps: usize, outcome| Drive { trajectory, length, time_s: steps as Real * dt, outcome };
     if !start_free {
-        return Ok(finish(trajectory, 0.0, 0, DriveOutcome::Collided));
+        return Ok(finish(trajectory, 0.0, 0, Outcome::Collided));
     }
     let mut pose = start;
     let mut length = 0.0;
     for k in 0..max_steps {
         if limits.arrived(&pose.position(), &goal) {
-            return Ok(finish(trajectory, length, k, DriveOutcome::Arrived));
+            return Ok(finish(trajectory, length, k, Outcome::Arrived));
         }
         let s = step(k, pose)?;
         length += s.distance;
         trajectory.push(s.pose);
         if s.collided {
-            return Ok(finish(trajectory, length, k + 1, DriveOutcome::Collided));
+            return Ok(finish(trajectory, length, k + 1, Outcome::Collided));
         }
         pose = s.pose;
     }
-    let outcome = if limits.arrived(&pose.position(), &goal) { DriveOutcome::Arrived } else { DriveOutcome::TimedOut };
+    let outcome = if limits.arrived(&pose.position(), &goal) { Outcome::Arrived } else { Outcome::TimedOut };
     Ok(finish(trajectory, length, max_steps, outcome))
 }

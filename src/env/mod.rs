@@ -23,8 +23,9 @@ mod scenario;
 pub mod unseen;
 mod vec_env;
 
+pub use crate::sim::outcome::Outcome;
 pub use geodesic::{CostGrid, DistanceField};
-pub use nav_env::{NavEnv, NavState, Outcome, StepResult, obs_dim};
+pub use nav_env::{NavEnv, NavState, StepResult, obs_dim};
 pub use reward::{ProgressMetric, RewardConfig, StepFacts};
 pub use rollout::{Rollout, outcome_rates, rollout_envs, rollout_scenarios};
 pub use scenario::{MAX_SCENARIO_TRIES, MAX_TRAINING_UNSEEN, MapOrder, Scenario, ScenarioConfig};

@@ -9,6 +9,7 @@ use crate::error::Result;
 use crate::rng::StreamRng;
 use crate::sim::geometry::{Point, Real};
 use crate::sim::lidar::Lidar;
+use crate::sim::outcome::Outcome;
 use crate::sim::robot::{DiffDrive, Pose, wrap_angle};
 use crate::sim::world::World;
 
@@ -16,32 +17,6 @@ use crate::sim::world::World;
 /// previous v and w.
 pub fn obs_dim(beams: usize) -> usize {
     beams + 4
-}
-
-/// How an episode (or a step) ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Outcome {
-    /// Still going.
-    Running,
-    /// Reached the goal.
-    Goal,
-    /// Hit an obstacle or the border.
-    Collision,
-    /// Hit the step limit.
-    Timeout,
-}
-
-impl Outcome {
-    /// Lower-case name for logs and tables.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Outcome::Running => "running",
-            Outcome::Goal => "goal",
-            Outcome::Collision => "collision",
-            Outcome::Timeout => "timeout",
-        }
-    }
 }
 
 /// The result of one step.
@@ -53,8 +28,8 @@ pub struct StepResult {
     pub terminated: bool,
     /// The episode was cut by the step limit.
     pub truncated: bool,
-    /// How the step ended.
-    pub outcome: Outcome,
+    /// How the episode ended at this step; `None` while it runs on.
+    pub outcome: Option<Outcome>,
 }
 
 /// Everything that changes during an episode (for checkpoints and exact resume).
@@ -287,15 +262,15 @@ impl NavEnv {
         let facts = StepFacts { d_min, v, w, goal_before: before, goal_after: after, reached, collided, stillness };
         let reward = self.reward.reward(&facts);
         let outcome = if collided {
-            Outcome::Collision
+            Some(Outcome::Collided)
         } else if reached {
-            Outcome::Goal
+            Some(Outcome::Arrived)
         } else if self.state.steps >= self.env.max_steps {
-            Outcome::Timeout
+            Some(Outcome::TimedOut)
         } else {
-            Outcome::Running
+            None
         };
-        StepResult { reward, terminated: collided || reached, truncated: outcome == Outcome::Timeout, outcome }
+        StepResult { reward, terminated: collided || reached, truncated: outcome == Some(Outcome::TimedOut), outcome }
     }
 }
 
@@ -380,18 +355,18 @@ mod tests {
         e.reset(Pose::new(5.0, 5.0, 0.0), Point::new(5.0, 9.0));
         let mut last = e.step([1.0, 0.0]);
         let mut n = 1;
-        while last.outcome == Outcome::Running {
+        while last.outcome.is_none() {
             last = e.step([1.0, 0.0]);
             n += 1;
         }
-        assert_eq!(last.outcome, Outcome::Collision);
+        assert_eq!(last.outcome, Some(Outcome::Collided));
         assert!(last.terminated && !last.truncated);
         assert_eq!(n, 27, "0.8 m of room at 0.03 m per step: the 27th step overlaps");
         // Goal 0.25 m ahead: two steps of 0.03 m bring it within 0.2 m.
         e.reset(Pose::new(2.0, 5.0, 0.0), Point::new(2.25, 5.0));
-        assert_eq!(e.step([1.0, 0.0]).outcome, Outcome::Running);
+        assert_eq!(e.step([1.0, 0.0]).outcome, None);
         let r = e.step([1.0, 0.0]);
-        assert_eq!(r.outcome, Outcome::Goal);
+        assert_eq!(r.outcome, Some(Outcome::Arrived));
         assert!(r.terminated && r.reward > 10.0);
         // Standing still: truncated at the step limit, not terminated.
         e.reset(Pose::new(2.0, 5.0, 0.0), Point::new(2.0, 8.0));
@@ -399,7 +374,7 @@ mod tests {
         for _ in 1..50 {
             r = e.step([-1.0, 0.0]);
         }
-        assert_eq!(r.outcome, Outcome::Timeout);
+        assert_eq!(r.outcome, Some(Outcome::TimedOut));
         assert!(r.truncated && !r.terminated);
     }
 }

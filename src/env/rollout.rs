@@ -13,7 +13,7 @@ use crate::sim::robot::Pose;
 /// What one scenario's rollout did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rollout {
-    /// How it ended (`Timeout` at the step limit).
+    /// How it ended (`TimedOut` at the step limit).
     pub outcome: Outcome,
     /// Steps taken.
     pub steps: usize,
@@ -59,7 +59,7 @@ where
     let mut out: Vec<Rollout> = envs
         .iter()
         .map(|e| Rollout {
-            outcome: Outcome::Running,
+            outcome: Outcome::TimedOut,
             steps: 0,
             reward: 0.0,
             path_length: 0.0,
@@ -89,16 +89,13 @@ where
             if record {
                 o.trajectory.push(envs[i].pose());
             }
-            if r.terminated {
-                o.outcome = r.outcome;
+            if let (true, Some(outcome)) = (r.terminated, r.outcome) {
+                o.outcome = outcome;
             } else {
                 still.push(i);
             }
         }
         active = still;
-    }
-    for i in active {
-        out[i].outcome = Outcome::Timeout;
     }
     Ok(out)
 }
@@ -107,5 +104,5 @@ where
 pub fn outcome_rates(rollouts: &[Rollout]) -> (f64, f64, f64) {
     let n = rollouts.len().max(1) as f64;
     let count = |o: Outcome| rollouts.iter().filter(|r| r.outcome == o).count() as f64 / n;
-    (count(Outcome::Goal), count(Outcome::Collision), count(Outcome::Timeout))
+    (count(Outcome::Arrived), count(Outcome::Collided), count(Outcome::TimedOut))
 }

@@ -262,13 +262,13 @@ impl VecEnv {
                     map: slot.map,
                     reward: slot.reward,
                     length: self.envs[i].steps(),
-                    outcome: r.outcome,
+                    outcome: r.outcome.unwrap_or(Outcome::TimedOut),
                 });
                 slot.episodes += 1;
                 // The draw happens only when retries are configured, so configs without them
                 // keep their exact scenario stream.
                 let p = self.scenario.retry_failed;
-                let retry = p > 0.0 && r.outcome != Outcome::Goal && slot.scenario_rng.random::<f64>() < p;
+                let retry = p > 0.0 && r.outcome != Some(Outcome::Arrived) && slot.scenario_rng.random::<f64>() < p;
                 if !retry {
                     self.slots[i].map = self.next_map(i);
                 }

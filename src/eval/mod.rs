@@ -421,7 +421,7 @@ impl Evaluator {
                 return Err(Error::Usage(format!("method {method} drives with a policy: pass --checkpoint DIR")));
             }
         };
-        record.outcome = RunOutcome::of(&drive);
+        record.outcome = drive.outcome.into();
         record.driven_length = drive.length;
         // Steps times dt, without the float noise of the product (63.300000000000004).
         record.time_s = (drive.time_s * 1e9).round() / 1e9;

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use super::report::{Report, Timing};
-use crate::drive::{Drive, DriveOutcome};
+use crate::drive::Outcome;
 use crate::error::{Error, Result};
 use crate::planning::{PlanStatus, Planned, PlannerKind};
 use crate::sim::geometry::{Point, Real};
@@ -122,7 +122,7 @@ impl std::str::FromStr for Method {
     }
 }
 
-/// How one run ended.
+/// How one run ended: a drive's [`Outcome`] (in the words of results.json), or no plan to drive.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RunOutcome {
@@ -146,12 +146,15 @@ impl RunOutcome {
             RunOutcome::NoPlan => "no_plan",
         }
     }
+}
 
-    pub(super) fn of(drive: &Drive) -> Self {
-        match drive.outcome {
-            DriveOutcome::Arrived => RunOutcome::Success,
-            DriveOutcome::Collided => RunOutcome::Collision,
-            DriveOutcome::TimedOut => RunOutcome::Timeout,
+/// A drive's ending as a run's: every run that drove ends as its drive did.
+impl From<Outcome> for RunOutcome {
+    fn from(outcome: Outcome) -> Self {
+        match outcome {
+            Outcome::Arrived => RunOutcome::Success,
+            Outcome::Collided => RunOutcome::Collision,
+            Outcome::TimedOut => RunOutcome::Timeout,
         }
     }
 }

@@ -8,6 +8,7 @@ pub mod geometry;
 pub mod lidar;
 pub mod maps;
 pub mod npy;
+pub mod outcome;
 pub mod robot;
 pub mod sdf;
 pub mod world;

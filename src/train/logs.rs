@@ -1,6 +1,7 @@
 //! The CSV logs of a run: appended row by row, synced before each checkpoint, and cut back to
 //! the checkpoint's step on resume. File names and columns are [`crate::run_dir`]'s.
 
+use crate::sim::outcome::Outcome;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -76,7 +77,7 @@ impl Logs {
                 "{episode},{step},{:.4},{mean:.4},{},{},{}",
                 ep.reward,
                 ep.length,
-                ep.outcome.as_str(),
+                episode_outcome(ep.outcome),
                 ep.map
             ),
         )
@@ -171,6 +172,16 @@ fn rows_up_to(text: &str, log: &LogFile, steps: u64) -> std::result::Result<(Str
         }
     }
     Ok((kept, damaged))
+}
+
+/// The word `episodes.csv` writes for how an episode ended (`goal`, `collision`, `timeout`:
+/// the log's words since its first version, which plots and users' scripts read).
+pub fn episode_outcome(outcome: Outcome) -> &'static str {
+    match outcome {
+        Outcome::Arrived => "goal",
+        Outcome::Collided => "collision",
+        Outcome::TimedOut => "timeout",
+    }
 }
 
 #[cfg(test)]

@@ -208,7 +208,7 @@ impl Trainer {
             for ep in &finished {
                 self.noise.reset(ep.env);
                 self.state.episodes += 1;
-                self.state.window.push_back((ep.reward, ep.outcome == Outcome::Goal));
+                self.state.window.push_back((ep.reward, ep.outcome == Outcome::Arrived));
                 while self.state.window.len() > tc.window {
                     self.state.window.pop_front();
                 }
