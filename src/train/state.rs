@@ -116,6 +116,18 @@ fn fingerprints(cfg: &ExperimentConfig, worlds: &[Arc<World>], val_worlds: &[Arc
     f
 }
 
+/// What a fresh and a resumed trainer are made of: the learner, its environments and state,
+/// and the fixed evaluation set.
+struct Parts {
+    agent: Agent,
+    replay: ReplayBuffer,
+    noise: ActionNoise,
+    escape: Escape,
+    envs: VecEnv,
+    state: TrainState,
+    eval_set: Vec<EvalCase>,
+}
+
 /// Everything the loop mutates.
 pub(super) struct Trainer {
     pub(super) cfg: ExperimentConfig,
@@ -189,7 +201,21 @@ impl Trainer {
         for log in LOGS {
             write_atomic(&out.join(log.name), format!("{}\n", log.header()).as_bytes())?;
         }
-        Ok(Self {
+        let parts = Parts { agent, replay, noise, escape, envs, state, eval_set };
+        Ok(Self::assemble(cfg, val_worlds, parts, out, Vec::new(), lock))
+    }
+
+    /// The trainer of `parts`, made fresh or read from a checkpoint, holding `lock` on `out`.
+    fn assemble(
+        cfg: ExperimentConfig,
+        val_worlds: Vec<Arc<World>>,
+        parts: Parts,
+        out: &Path,
+        repairs: Vec<String>,
+        lock: DirLock,
+    ) -> Self {
+        let Parts { agent, replay, noise, escape, envs, state, eval_set } = parts;
+        Self {
             cfg,
             val_worlds,
             agent,
@@ -200,11 +226,11 @@ impl Trainer {
             state,
             eval_set,
             out: out.to_path_buf(),
-            repairs: Vec::new(),
+            repairs,
             _lock: lock,
             #[cfg(test)]
             fault: None,
-        })
+        }
     }
 
     fn make_envs(cfg: &ExperimentConfig, worlds: &[Arc<World>]) -> Result<VecEnv> {
@@ -303,22 +329,8 @@ impl Trainer {
         let eval_set = eval_scenarios(&cfg, &val_worlds)?;
         let mut repairs = adjusted;
         repairs.extend(truncate_logs(out, state.steps)?);
-        Ok(Self {
-            cfg,
-            val_worlds,
-            agent,
-            replay,
-            noise,
-            escape,
-            envs,
-            state,
-            eval_set,
-            out: out.to_path_buf(),
-            repairs,
-            _lock: lock,
-            #[cfg(test)]
-            fault: None,
-        })
+        let parts = Parts { agent, replay, noise, escape, envs, state, eval_set };
+        Ok(Self::assemble(cfg, val_worlds, parts, out, repairs, lock))
     }
 
     /// Writes the checkpoint atomically; the previous one stays intact until the rename.
