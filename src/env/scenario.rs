@@ -49,6 +49,12 @@ pub struct ScenarioConfig {
     /// limit) is run again from the same start and goal, so the agent meets its hard cases
     /// more often. Default 0.
     pub retry_failed: Real,
+    /// The fraction of scenarios redrawn until the goal is in the robot's line of sight from
+    /// the start on the map (the straight segment free for its radius): the targets a
+    /// PRM-DDPG follower gives its policy, since it skips to the farthest waypoint in sight.
+    /// Part of the task rather than a curriculum, so evaluation draws keep it. At most
+    /// `1 - out_of_sight`; default 0.
+    pub in_sight: Real,
     /// Most unseen obstacles an episode places along the shortest path from its start to its
     /// goal, the way `eval --unseen` does ([`crate::env::unseen::place`]): present in the world
     /// the robot senses, absent from the map. An episode that has them draws their number
@@ -88,6 +94,7 @@ impl Default for ScenarioConfig {
             max_distance: 8.0,
             out_of_sight: 0.0,
             retry_failed: 0.0,
+            in_sight: 0.0,
             unseen: 0,
             unseen_share: 0.5,
             map_order: MapOrder::Turn,
@@ -103,6 +110,14 @@ impl Validate for ScenarioConfig {
         validate::in_range("scenario.max_distance", self.max_distance, 1e-3, 1e5)?;
         validate::in_range("scenario.out_of_sight", self.out_of_sight, 0.0, 1.0)?;
         validate::in_range("scenario.retry_failed", self.retry_failed, 0.0, 1.0)?;
+        validate::in_range("scenario.in_sight", self.in_sight, 0.0, 1.0)?;
+        if self.in_sight + self.out_of_sight > 1.0 {
+            return Err(FieldError::new(
+                "scenario.in_sight",
+                self.in_sight,
+                format!("plus scenario.out_of_sight ({}) must be at most 1", self.out_of_sight),
+            ));
+        }
         validate::count_in_range("scenario.unseen", self.unseen, 0, MAX_TRAINING_UNSEEN)?;
         validate::in_range("scenario.unseen_share", self.unseen_share, 0.0, 1.0)?;
         if self.max_distance < self.min_distance {
@@ -127,6 +142,7 @@ pub struct Scenario {
 
 impl ScenarioConfig {
     /// The same draw without the training curriculum: what evaluations sample from.
+    /// (`in_sight` stays: it defines the task, not a curriculum.)
     pub fn uniform(&self) -> Self {
         Self { out_of_sight: 0.0, retry_failed: 0.0, ..self.clone() }
     }
@@ -139,10 +155,13 @@ impl ScenarioConfig {
         let goal_clear = self.goal_clearance.max(radius);
         // Drawn only when the curriculum is on, so a config without it keeps its exact
         // scenario stream (and the shipped policy stays reproducible).
-        let hidden = self.out_of_sight > 0.0 && rng.random::<Real>() < self.out_of_sight;
+        // One draw decides hidden, in sight or either; drawn only when a share is set.
+        let u = if self.out_of_sight > 0.0 || self.in_sight > 0.0 { rng.random::<Real>() } else { 1.0 };
+        let hidden = u < self.out_of_sight;
+        let visible = !hidden && u < self.out_of_sight + self.in_sight;
         for _ in 0..MAX_SCENARIO_TRIES {
             let Some((s, g)) = self.candidate(world, start_clear, goal_clear, rng) else { continue };
-            if hidden && world.segment_free(&s, &g, radius) {
+            if (hidden || visible) && world.segment_free(&s, &g, radius) != visible {
                 continue;
             }
             let heading = rng.random::<Real>() * std::f64::consts::TAU;
@@ -154,8 +173,20 @@ impl ScenarioConfig {
             world.name(),
             self.min_distance,
             self.max_distance,
-            if hidden { " and out of sight" } else { "" },
-            if hidden { ", set scenario.out_of_sight = 0" } else { "" }
+            if hidden {
+                " and out of sight"
+            } else if visible {
+                " and in sight"
+            } else {
+                ""
+            },
+            if hidden {
+                ", set scenario.out_of_sight = 0"
+            } else if visible {
+                ", set scenario.in_sight = 0"
+            } else {
+                ""
+            }
         )))
     }
 
@@ -255,6 +286,15 @@ mod tests {
         let h = hidden_share(&half);
         assert!(h > base + 0.15 && h < 1.0, "half the draws hidden: {h} against {base}");
         assert_eq!(hidden_share(&all.uniform()), base);
+        // In sight: every goal visible at 1, more than the uniform share at 0.5, and kept by
+        // the evaluation draw.
+        let seen = ScenarioConfig { in_sight: 1.0, ..ScenarioConfig::default() };
+        assert_eq!(hidden_share(&seen), 0.0);
+        assert_eq!(hidden_share(&seen.uniform()), 0.0);
+        let half_seen = ScenarioConfig { in_sight: 0.5, ..ScenarioConfig::default() };
+        let v = hidden_share(&half_seen);
+        assert!(v > 0.0 && v < base - 0.15, "half the draws in sight: {v} hidden against {base}");
+        assert!(ScenarioConfig { in_sight: 0.6, out_of_sight: 0.5, ..ScenarioConfig::default() }.validate().is_err());
     }
 
     #[test]
