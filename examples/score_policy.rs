@@ -1,6 +1,8 @@
 //! Scores a trained policy on seeded random scenarios of a map, the way issue 4 measures it:
-//! deterministic actions, start and goal drawn with the policy's own `[scenario]` settings
-//! (without the training curricula `out_of_sight` and `retry_failed`).
+//! deterministic actions, start and goal drawn as the paper's example draws them (the default
+//! `[scenario]`: clearances 0.5 m, 1 to 8 m apart, no curricula, no share of goals in sight),
+//! whatever the policy trained on, so every policy meets the same scenarios. (The shipped FE
+//! policies trained with exactly these settings.)
 //!
 //! `cargo run --release --example score_policy -- POLICY.bin [MAP] [N] [SEED] [STEPS]`
 //! (defaults: fe, 200, 2024, the policy's `env.max_steps`).
@@ -27,7 +29,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let steps: usize = args.get(4).map(|s| s.parse()).transpose()?.unwrap_or(cfg.env.max_steps);
     let world = Arc::new(load_map(Path::new(map))?.world);
     let mut rng = prm_ddpg::rng::stream(seed, "score-scenarios", 0);
-    let scenarios = cfg.scenario.uniform().sample_many(&world, cfg.robot.radius, n, &mut rng)?;
+    let draw = prm_ddpg::env::ScenarioConfig::default();
+    let scenarios = draw.sample_many(&world, cfg.robot.radius, n, &mut rng)?;
     let rollouts =
         rollout_scenarios(&make_env(&cfg, world.clone())?, &scenarios, steps, false, |o, k| agent.act(o, k))?;
     let (s, c, t) = outcome_rates(&rollouts);

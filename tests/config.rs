@@ -32,6 +32,9 @@ fn shipped_configs_load_and_resolve_maps() {
     for m in cfg.train_map_paths(path) {
         assert!(prm_ddpg::sim::maps::load_map(&m).is_ok(), "{}", m.display());
     }
+    // The planner settings for cluttered worlds.
+    let clutter = ExperimentConfig::load(Path::new("configs/eval-clutter.toml")).unwrap();
+    assert_eq!((clutter.planner.margin, clutter.planner.prm.nodes), (0.05, 300));
     // Every key is optional: an empty file is the defaults.
     assert_eq!(load_text(""), "");
 }

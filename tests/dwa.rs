@@ -178,3 +178,32 @@ fn config_values_out_of_range_are_refused_naming_the_key() {
     let cfg = ExperimentConfig::load(&file).expect("valid");
     assert_eq!(cfg.dwa, DwaConfig { beams: 360, map_layer: true, ..DwaConfig::default() });
 }
+
+/// `nav.replan` reaches `eval`: with it on, every `prm-dwa` run of `results.json` counts its
+/// replans and the runs repeat exactly; with it off (the default) the key is absent, so older
+/// results read the same.
+#[test]
+fn eval_counts_replans_only_when_asked_and_repeats_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("replan.toml");
+    std::fs::write(&cfg, "[nav]\nreplan = true\nreplan_after_s = 5.0\n").unwrap();
+    let run = |extra: &[&str], out: &str| {
+        let out = dir.path().join(out);
+        let mut args = vec!["eval", "--map", "fe", "--scenarios", "4", "--unseen", "3", "--methods", "prm-dwa"];
+        args.extend_from_slice(&["--seed", "3", "--no-figures", "--out", out.to_str().unwrap()]);
+        args.extend_from_slice(extra);
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_prm-ddpg")).args(&args).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let text = std::fs::read_to_string(out.join("results.json")).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let records = v["records"].as_array().unwrap().clone();
+        (text, records)
+    };
+    let (_, plain) = run(&[], "plain");
+    assert!(plain.iter().all(|r| r.get("replans").is_none()), "{plain:?}");
+    let c = cfg.to_str().unwrap();
+    let (a, on) = run(&["--config", c], "a");
+    assert!(on.iter().all(|r| r["replans"].as_u64().is_some_and(|n| n <= 10)), "{on:?}");
+    let (b, _) = run(&["--config", c], "b");
+    assert_eq!(a, b, "the same eval with replanning twice");
+}

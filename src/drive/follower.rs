@@ -15,7 +15,7 @@ use crate::error::{FieldError, Result};
 use crate::sim::geometry::{Point, Real};
 use crate::sim::outcome::Outcome;
 use crate::sim::robot::{Pose, wrap_angle};
-use crate::sim::world::World;
+use crate::sim::world::{Obstacle, World};
 use crate::validate::{self, Validate};
 
 /// `[nav]`: how a learned policy follows waypoints (the limits it drives under are
@@ -36,11 +36,31 @@ pub struct NavConfig {
     /// Never skip to a waypoint farther than this, metres (default 8: the longest goal
     /// distance the shipped policy was trained on). Range 0.01 to 1,000,000.
     pub max_skip_distance: Real,
+    /// Replan when stuck, as move_base does when blocked (default false, the paper's
+    /// follower): when the robot has come no closer than `replan_progress` to its waypoint for
+    /// `replan_after_s`, what the lidar has seen is added to the known map and the route is
+    /// planned again from where the robot is, with the method's own planner.
+    pub replan: bool,
+    /// Seconds without progress before a replan (default 10). Range 0.1 to 1,000,000.
+    pub replan_after_s: Real,
+    /// Metres closer to the waypoint that count as progress (default 0.3). Range 0 to 100.
+    pub replan_progress: Real,
+    /// Most replans in one drive (default 10). Range 1 to 10,000.
+    pub max_replans: usize,
 }
 
 impl Default for NavConfig {
     fn default() -> Self {
-        Self { switch_radius: 0.5, line_of_sight: true, sight_margin: 0.2, max_skip_distance: 8.0 }
+        Self {
+            switch_radius: 0.5,
+            line_of_sight: true,
+            sight_margin: 0.2,
+            max_skip_distance: 8.0,
+            replan: false,
+            replan_after_s: 10.0,
+            replan_progress: 0.3,
+            max_replans: 10,
+        }
     }
 }
 
@@ -49,6 +69,9 @@ impl Validate for NavConfig {
         validate::in_range("nav.switch_radius", self.switch_radius, 0.01, 100.0)?;
         validate::in_range("nav.sight_margin", self.sight_margin, 0.0, 10.0)?;
         validate::in_range("nav.max_skip_distance", self.max_skip_distance, 0.01, 1e6)?;
+        validate::in_range("nav.replan_after_s", self.replan_after_s, 0.1, 1e6)?;
+        validate::in_range("nav.replan_progress", self.replan_progress, 0.0, 100.0)?;
+        validate::count_in_range("nav.max_replans", self.max_replans, 1, 10_000)?;
         Ok(())
     }
 }
@@ -84,6 +107,59 @@ pub struct WaypointDrive {
     pub switches: Vec<Switch>,
     /// Steps the follower turned in place itself instead of asking the policy.
     pub turn_steps: usize,
+    /// Routes planned again when stuck (`nav.replan`).
+    pub replans: usize,
+}
+
+/// A planner a stuck follower asks for a new route (`nav.replan`): waypoints from `from` to
+/// `goal` on `map` (the known map plus the lidar hits seen so far), or `None` when it finds
+/// none; the last argument counts the replans of the drive, for seeding.
+pub type ReplanFn<'a> = dyn FnMut(&World, &Point, &Point, usize) -> Result<Option<Vec<Point>>> + 'a;
+
+/// What replanning needs: the planner, and the distance from the robot's centre it needs free
+/// (its planning radius). Hits closer than that to the robot are left out of the map: a stuck
+/// robot is often nearer an obstacle than a planner's margin, and would otherwise have no start.
+pub struct Replanner<'a> {
+    /// The planner.
+    pub plan: &'a mut ReplanFn<'a>,
+    /// The planner's radius, metres.
+    pub start_clearance: Real,
+}
+
+/// Side of the cells lidar hits are pooled in before they join the map as obstacles, metres.
+const HIT_CELL: Real = 0.05;
+
+/// Lidar hits seen during a drive, one a [`HIT_CELL`] cell, as small discs.
+#[derive(Default)]
+struct SeenHits {
+    cells: std::collections::BTreeSet<(i64, i64)>,
+}
+
+impl SeenHits {
+    /// Adds the hits of `env`'s latest scan (beams that ended before the maximum range).
+    fn add_scan(&mut self, env: &NavEnv) {
+        let pose = env.pose();
+        let max = env.lidar().config.max_range;
+        for (&r, &a) in env.scan().iter().zip(env.lidar().angles()) {
+            if r < max - 1e-9 {
+                let (x, y) = (pose.x + r * (pose.theta + a).cos(), pose.y + r * (pose.theta + a).sin());
+                self.cells.insert(((x / HIT_CELL).floor() as i64, (y / HIT_CELL).floor() as i64));
+            }
+        }
+    }
+
+    /// `known` with a disc at every hit cell farther than `keep_clear` from `at`, so the
+    /// robot's own place stays free for the planner.
+    fn map_with_hits(&self, known: &World, at: &Point, keep_clear: Real) -> Result<World> {
+        let discs: Vec<Obstacle> = self
+            .cells
+            .iter()
+            .map(|&(i, j)| Point::new((i as Real + 0.5) * HIT_CELL, (j as Real + 0.5) * HIT_CELL))
+            .filter(|c| (c - at).norm() > keep_clear + HIT_CELL && known.contains(c))
+            .map(|c| Obstacle::Circle { center: [c.x, c.y], radius: 0.5 * HIT_CELL })
+            .collect();
+        known.with_extra_obstacles(&discs).map_err(|e| crate::error::Error::internal(format!("seen obstacles: {e}")))
+    }
 }
 
 /// The waypoints to follow, with what choosing among them needs.
@@ -143,7 +219,7 @@ pub fn drive_waypoints<P>(
 where
     P: FnMut(&[f32]) -> Result<[f32; 2]>,
 {
-    let mut controller = PolicyController { obs: vec![0.0f32; env.obs_dim()], policy };
+    let mut controller = PolicyController::new(env.obs_dim(), policy);
     drive_waypoints_with(env, known, waypoints, start, cfg, limits, &mut controller)
 }
 
@@ -163,9 +239,16 @@ pub trait LocalController {
 }
 
 /// A policy (one observation to one action) as a local controller.
-struct PolicyController<P> {
+pub struct PolicyController<P> {
     obs: Vec<f32>,
     policy: P,
+}
+
+impl<P: FnMut(&[f32]) -> Result<[f32; 2]>> PolicyController<P> {
+    /// The controller of `policy`, which reads observations of `obs_dim` values.
+    pub fn new(obs_dim: usize, policy: P) -> Self {
+        Self { obs: vec![0.0f32; obs_dim], policy }
+    }
 }
 
 impl<P: FnMut(&[f32]) -> Result<[f32; 2]>> LocalController for PolicyController<P> {
@@ -186,32 +269,78 @@ pub fn drive_waypoints_with<C: LocalController + ?Sized>(
     limits: &DriveLimits,
     controller: &mut C,
 ) -> Result<WaypointDrive> {
+    drive_waypoints_replanning(env, known, waypoints, start, cfg, limits, controller, None)
+}
+
+/// [`drive_waypoints_with`] that, with `nav.replan` on and a `replanner`, plans a new route
+/// when the robot is stuck (see [`NavConfig::replan`]). From the first replan on, the map the
+/// follower checks line of sight on holds the lidar hits too.
+#[allow(clippy::too_many_arguments)]
+pub fn drive_waypoints_replanning<C: LocalController + ?Sized>(
+    env: &mut NavEnv,
+    known: &World,
+    waypoints: &[Point],
+    start: Pose,
+    cfg: &NavConfig,
+    limits: &DriveLimits,
+    controller: &mut C,
+    mut replanner: Option<Replanner>,
+) -> Result<WaypointDrive> {
     let goal = waypoints.last().copied().unwrap_or(start.position());
-    let waypoints = if waypoints.is_empty() { std::slice::from_ref(&goal) } else { waypoints };
+    let mut wps: Vec<Point> = if waypoints.is_empty() { vec![goal] } else { waypoints.to_vec() };
     let radius = env.robot().radius();
     let dt = env.robot().config.dt;
+    let replanning = cfg.replan && replanner.is_some();
+    let patience = (cfg.replan_after_s / dt).ceil() as usize;
     let mut switches = Vec::new();
-    let route = Route { known, radius, waypoints, cfg };
-    let mut k = route.select(0, &start.position(), 0, &mut switches);
-    env.reset(start, waypoints[k]);
-    let mut turn_steps = 0;
+    let mut seen = SeenHits::default();
+    let mut seen_map: Option<World> = None;
+    let mut k = Route { known, radius, waypoints: &wps, cfg }.select(0, &start.position(), 0, &mut switches);
+    env.reset(start, wps[k]);
+    let (mut turn_steps, mut replans) = (0, 0);
+    // Closest the robot came to its current waypoint, and the step it last came closer.
+    let (mut closest, mut since) = ((wps[k] - start.position()).norm(), 0usize);
     let start_free = env.world().is_free(&start.position(), radius);
     let follower_turns = controller.turns_in_place();
     let drive = run_loop(start, goal, start_free, dt, limits, |step, pose| {
         let here = pose.position();
-        let next = route.select(k, &here, step, &mut switches);
+        if replanning {
+            seen.add_scan(env);
+        }
+        if replanning && replans < cfg.max_replans && step >= since + patience {
+            since = step;
+            replans += 1;
+            let clear = replanner.as_ref().map_or(radius, |r| r.start_clearance);
+            let map = seen.map_with_hits(known, &here, clear)?;
+            if let Some(replanner) = replanner.as_mut()
+                && let Some(route) = (replanner.plan)(&map, &here, &goal, replans)?.filter(|r| !r.is_empty())
+            {
+                wps = route;
+                k = 0;
+                env.set_goal(wps[k]);
+                closest = (wps[k] - here).norm();
+            }
+            seen_map = Some(map);
+        }
+        let sight = seen_map.as_ref().unwrap_or(known);
+        let next = Route { known: sight, radius, waypoints: &wps, cfg }.select(k, &here, step, &mut switches);
         if next != k {
             k = next;
-            env.set_goal(waypoints[k]);
+            env.set_goal(wps[k]);
+            (closest, since) = ((wps[k] - here).norm(), step);
         }
-        let to = waypoints[k] - here;
+        let d = (wps[k] - here).norm();
+        if d < closest - cfg.replan_progress {
+            (closest, since) = (d, step);
+        }
+        let to = wps[k] - here;
         let off = wrap_angle(to.y.atan2(to.x) - pose.theta);
         let action = if follower_turns && limits.turns_in_place(off) {
             // Zero speed (the action's -1) and the full turn rate toward the waypoint.
             turn_steps += 1;
             [-1.0, if off > 0.0 { 1.0 } else { -1.0 }]
         } else {
-            controller.act(env, known)?
+            controller.act(env, sight)?
         };
         let result = env.step(action);
         Ok(Stepped {
@@ -220,7 +349,7 @@ pub fn drive_waypoints_with<C: LocalController + ?Sized>(
             collided: result.outcome == Some(Outcome::Collided),
         })
     })?;
-    Ok(WaypointDrive { drive, switches, turn_steps })
+    Ok(WaypointDrive { drive, switches, turn_steps, replans })
 }
 
 #[cfg(test)]
@@ -308,6 +437,66 @@ mod tests {
         let all = drive_waypoints(&mut env_on(&world), &world, &wps, start, &cfg, &LIMITS, steer).unwrap();
         assert_eq!(all.drive.outcome, Outcome::Arrived);
         assert!(out.drive.length < all.drive.length - 0.5, "{} vs {}", out.drive.length, all.drive.length);
+    }
+
+    /// [`steer`], standing still while the middle beam sees something within 0.45 m.
+    fn careful(obs: &[f32]) -> Result<[f32; 2]> {
+        let front = LidarConfig::default().max_range * (Real::from(obs[3]) + 1.0) / 2.0;
+        if front < 0.45 {
+            let angle = obs[obs.len() - 3];
+            return Ok([-1.0, if angle.abs() < 0.05 { 0.0 } else { angle.signum() }]);
+        }
+        steer(obs)
+    }
+
+    #[test]
+    fn a_stuck_follower_replans_around_what_its_lidar_saw() {
+        // The map shows nothing; the world has a wall across the straight way from (1, 2) to
+        // (9, 2), open above y = 7.
+        let known = open();
+        // A thin wall: what the lidar sees of its face is the whole of it.
+        let wall = Obstacle::Rect { min: [5.0, 0.0], max: [5.05, 7.0] };
+        let world = World::new("walled", 10.0, 10.0, vec![wall]).unwrap();
+        let (start, goal) = (Pose::new(1.0, 2.0, 0.0), Point::new(9.0, 2.0));
+        // The scripted controller only stops for what is straight ahead, so it follows the
+        // waypoints one by one, closely, instead of cutting corners by line of sight.
+        let cfg = NavConfig {
+            replan: true,
+            replan_after_s: 3.0,
+            line_of_sight: false,
+            switch_radius: 0.2,
+            ..NavConfig::default()
+        };
+        let mut asked = Vec::new();
+        let mut planner = |map: &World, from: &Point, to: &Point, n: usize| {
+            asked.push(n);
+            let plan = crate::planning::reference_path(map, 0.3, from, to, &Default::default())?;
+            Ok(plan.path.map(|p| p.points))
+        };
+        let drive = |cfg: &NavConfig, replanner: Option<Replanner>| {
+            let mut policy = PolicyController::new(env_on(&world).obs_dim(), careful);
+            drive_waypoints_replanning(
+                &mut env_on(&world),
+                &known,
+                &[goal],
+                start,
+                cfg,
+                &LIMITS,
+                &mut policy,
+                replanner,
+            )
+            .unwrap()
+        };
+        let stuck = drive(&NavConfig { replan: false, ..cfg.clone() }, None);
+        assert_eq!((stuck.drive.outcome, stuck.replans), (Outcome::TimedOut, 0));
+        // Replanning asked for, but nobody to ask: the same drive.
+        assert_eq!(drive(&cfg, None), stuck);
+        let out = drive(&cfg, Some(Replanner { plan: &mut planner, start_clearance: 0.3 }));
+        let ends: Vec<_> = out.drive.trajectory.iter().step_by(30).map(|p| (p.x, p.y)).collect();
+        assert_eq!(out.drive.outcome, Outcome::Arrived, "after {} replans: {ends:.2?}", out.replans);
+        assert!(out.replans >= 1 && out.replans <= cfg.max_replans);
+        assert_eq!(asked, (1..=out.replans).collect::<Vec<_>>());
+        assert!(out.drive.trajectory.iter().any(|p| p.y > 7.0), "went round the wall's open end");
     }
 
     #[test]

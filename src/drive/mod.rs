@@ -23,7 +23,8 @@ use crate::sim::robot::Pose;
 pub use crate::sim::outcome::Outcome;
 pub use dwa::{Dwa, DwaConfig};
 pub use follower::{
-    LocalController, NavConfig, Switch, SwitchReason, WaypointDrive, drive_waypoints, drive_waypoints_with,
+    LocalController, NavConfig, PolicyController, ReplanFn, Replanner, Switch, SwitchReason, WaypointDrive,
+    drive_waypoints, drive_waypoints_replanning, drive_waypoints_with,
 };
 pub use limits::DriveLimits;
 pub use pursuit::{PursuitConfig, pursue};

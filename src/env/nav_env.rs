@@ -152,6 +152,11 @@ impl NavEnv {
         self.rescan();
     }
 
+    /// The lidar.
+    pub fn lidar(&self) -> &Lidar {
+        &self.lidar
+    }
+
     /// The reward settings.
     pub fn reward_config(&self) -> &RewardConfig {
         &self.reward

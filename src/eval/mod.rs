@@ -24,7 +24,7 @@ use std::sync::Arc;
 use rand::Rng;
 
 use crate::config::ExperimentConfig;
-use crate::drive::{Dwa, drive_waypoints, drive_waypoints_with, pursue};
+use crate::drive::{Dwa, PolicyController, Replanner, drive_waypoints_replanning, pursue};
 use crate::env::ScenarioConfig;
 use crate::error::{Error, Result};
 use crate::experiment::make_env;
@@ -342,9 +342,25 @@ impl Evaluator {
                 }
                 None => None,
             };
-            out.push(self.drive(method, slot, planned)?);
+            out.push(self.drive(method, slot, planned, rng::derive_seed(plan.seed, "eval-replan", seed_index))?);
         }
         Ok(out)
+    }
+
+    /// The planner a stuck waypoint follower asks again (`nav.replan`): PRM on the map with
+    /// what the lidar has seen, from a stream of `seed` and the replan's count.
+    fn replanner(&self, seed: u64) -> impl FnMut(&World, &Point, &Point, usize) -> Result<Option<Vec<Point>>> + '_ {
+        let radius = self.planning_radius();
+        move |map: &World, from: &Point, goal: &Point, n: usize| {
+            let mut rng = rng::stream(seed, "replan", n as u64);
+            let planned = plan_once(PlannerKind::Prm, map, radius, &self.cfg.planner, from, goal, &mut rng)?;
+            Ok(planned.plan.path.map(|p| p.points))
+        }
+    }
+
+    /// The radius PRM plans with: the robot's plus the planners' margin.
+    fn planning_radius(&self) -> Real {
+        self.cfg.planner.planning_radius(PlannerKind::Prm, self.radius())
     }
 
     fn plan<R: Rng + ?Sized>(&self, kind: PlannerKind, known: &World, case: &Case, rng: &mut R) -> Result<Planned> {
@@ -352,8 +368,9 @@ impl Evaluator {
         plan_once(kind, known, radius, &self.cfg.planner, &case.start.position(), &case.goal, rng)
     }
 
-    /// Drives one method on a case and measures the drive.
-    fn drive(&self, method: Method, slot: Slot, planned: Option<Arc<Planned>>) -> Result<Run> {
+    /// Drives one method on a case and measures the drive; `replan_seed` seeds the planner a
+    /// stuck waypoint follower asks again (`nav.replan`).
+    fn drive(&self, method: Method, slot: Slot, planned: Option<Arc<Planned>>, replan_seed: u64) -> Result<Run> {
         let Slot { known, actual, case, c, run } = slot;
         // Every method drives under the same limits and turns in place the same way.
         let (nav, limits) = (&self.cfg.nav, &self.cfg.drive);
@@ -374,6 +391,7 @@ impl Evaluator {
             switches: None,
             turn_steps: None,
             escapes: None,
+            replans: None,
             planning_time_s: planned.as_ref().map(|p| p.total_time_s()),
         };
         if method.planner().is_some() && path.is_none() {
@@ -394,9 +412,15 @@ impl Evaluator {
                     Method::PrmDwa => (dwa, path),
                     _ => (dwa.with_route(&path), vec![case.goal]),
                 };
-                let wd = drive_waypoints_with(&mut env, known, &waypoints, case.start, nav, limits, &mut dwa)?;
+                let mut replan = self.replanner(replan_seed);
+                let replanner = (method == Method::PrmDwa && nav.replan)
+                    .then(|| Replanner { plan: &mut replan, start_clearance: self.planning_radius() });
+                let wd = drive_waypoints_replanning(
+                    &mut env, known, &waypoints, case.start, nav, limits, &mut dwa, replanner,
+                )?;
                 if method == Method::PrmDwa {
                     record.switches = Some(wd.switches.len());
+                    record.replans = nav.replan.then_some(wd.replans);
                 }
                 record.escapes = Some(dwa.escapes());
                 wd.drive
@@ -407,12 +431,26 @@ impl Evaluator {
                     _ => vec![case.goal],
                 };
                 let mut env = make_env(&self.cfg, actual.clone())?;
-                let wd = drive_waypoints(&mut env, known, &waypoints, case.start, nav, limits, |obs| {
+                let mut policy = PolicyController::new(env.obs_dim(), |obs: &[f32]| {
                     let a = agent.act(obs, 1)?;
                     Ok([a[0], a[1]])
-                })?;
+                });
+                let mut replan = self.replanner(replan_seed);
+                let replanner = (method == Method::PrmDdpg && nav.replan)
+                    .then(|| Replanner { plan: &mut replan, start_clearance: self.planning_radius() });
+                let wd = drive_waypoints_replanning(
+                    &mut env,
+                    known,
+                    &waypoints,
+                    case.start,
+                    nav,
+                    limits,
+                    &mut policy,
+                    replanner,
+                )?;
                 if method == Method::PrmDdpg {
                     record.switches = Some(wd.switches.len());
+                    record.replans = nav.replan.then_some(wd.replans);
                 }
                 record.turn_steps = Some(wd.turn_steps);
                 wd.drive

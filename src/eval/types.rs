@@ -194,6 +194,9 @@ pub struct RunRecord {
     /// Stuck recoveries DWA started (`dwa.stuck_window_s`), for the DWA methods.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub escapes: Option<usize>,
+    /// Routes planned again when stuck (`nav.replan`), for the waypoint followers.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replans: Option<usize>,
     /// Planner wall-clock time, seconds (roadmap build included). Not part of the
     /// deterministic report: written to `timing.json`.
     #[serde(skip)]
