@@ -243,3 +243,24 @@ fn plot_draws_the_training_curves_of_a_run() {
     assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
     fails_with(&["plot", "--run", dir.path().to_str().unwrap()], &["episodes.csv"]);
 }
+
+/// Random cases come from the settings, not from the scenarios a policy trained on: a policy
+/// trained with other clearances and goals in sight meets exactly the cases the shipped one
+/// meets, so their tables compare.
+#[test]
+fn every_policy_meets_the_same_random_cases() {
+    let dir = tempfile::tempdir().unwrap();
+    let body = common::small_experiment(&["train.max_steps = 400", "scenario.min_distance = 0.5"])
+        .replace("[env]", "start_clearance = 0.3\ngoal_clearance = 0.3\nin_sight = 1.0\n[env]");
+    let cfg = common::experiment(dir.path(), &body);
+    let run = dir.path().join("run");
+    succeeds(&["train", "--config", cfg.to_str().unwrap(), "--out", run.to_str().unwrap(), "--quiet"]);
+    let cases = |policy: &str, out: &str| {
+        let out = dir.path().join(out);
+        let o = out.to_str().unwrap();
+        let args = ["eval", "--checkpoint", policy, "--map", "fe", "--scenarios", "5", "--methods", "prm"];
+        succeeds(&[&args[..], &["--seed", "4", "--no-figures", "--out", o]].concat());
+        json(&out, "results.json")["cases"].clone()
+    };
+    assert_eq!(cases(run.to_str().unwrap(), "trained"), cases(SHIPPED, "shipped"));
+}

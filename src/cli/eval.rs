@@ -67,9 +67,10 @@ pub struct EvalArgs {
     /// Unseen obstacles per case: in the driven world, not in the planners' map.
     #[arg(long, default_value_t = 0)]
     pub unseen: usize,
-    /// Experiment file whose [planner] and [nav] sections to use (default: the built-in
-    /// defaults, which configs/ddpg.toml repeats). The robot, lidar and observation settings
-    /// always come from the policy.
+    /// Experiment file whose [scenario] (how random cases are drawn), [planner], [nav],
+    /// [drive], [pursuit] and [dwa] sections to use (default: the built-in defaults, which
+    /// configs/ddpg.toml repeats). The robot, lidar and observation settings always come from
+    /// the policy.
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Output directory (default: eval/<map name>, reduced to letters, digits, - and _).
@@ -190,7 +191,9 @@ pub fn run(args: EvalArgs) -> Result<()> {
         None => ExperimentConfig::default(),
     };
     // The policy keeps its robot, lidar and observation; how it is driven and compared comes
-    // from the settings file (or the defaults).
+    // from the settings file (or the defaults), and so does how random cases are drawn: every
+    // policy meets the same cases whatever scenarios it trained on.
+    cfg.scenario = settings.scenario;
     cfg.planner = settings.planner;
     cfg.nav = settings.nav;
     cfg.drive = settings.drive;
