@@ -264,3 +264,17 @@ fn every_policy_meets_the_same_random_cases() {
     };
     assert_eq!(cases(run.to_str().unwrap(), "trained"), cases(SHIPPED, "shipped"));
 }
+
+/// The generalist policy (36 beams all round, `docs/generalist.md`) loads with its own lidar
+/// and drives SE's query through the same evaluator.
+#[test]
+fn the_generalist_policy_drives_with_its_own_lidar() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let policy = concat!(env!("CARGO_MANIFEST_DIR"), "/checkpoints/generalist");
+    let args = ["eval", "--checkpoint", policy, "--map", "se", "--methods", "prm-ddpg", "--runs", "1"];
+    let text = succeeds(&[&args[..], &["--out", out, "--no-figures"]].concat());
+    assert!(text.contains("| PRM-DDPG | 1/1 |"), "{text}");
+    let (_, cfg) = prm_ddpg::experiment::load_policy(&std::path::Path::new(policy).join("best.bin")).unwrap();
+    assert_eq!(cfg.lidar.beams, 36);
+}
