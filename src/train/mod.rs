@@ -234,12 +234,16 @@ impl Trainer {
                 let rate = (steps - last_log.1) as f64 / now.duration_since(last_log.0).as_secs_f64().max(1e-9);
                 last_log = (now, steps);
                 logs.interval(steps, self.agent.updates(), &interval, self.noise.std(), rate)?;
+                // On disk at once, so `tail -f train.csv` follows the run; rows past the last
+                // checkpoint are cut on resume, so this costs exactness nothing.
+                logs.flush()?;
                 interval = Interval::default();
             }
             // Evaluate.
             if tc.eval_interval > 0 && crossed(steps, n as u64, tc.eval_interval) {
                 let e = evaluate(&self.agent, &self.cfg, &self.val_worlds, &self.eval_set, steps)?;
                 logs.eval(&e)?;
+                logs.flush()?;
                 self.record_eval(e).map_err(|e| self.stopped(e))?;
             }
             // Checkpoint.
