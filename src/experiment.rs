@@ -57,24 +57,20 @@ pub fn eval_scenarios(cfg: &ExperimentConfig, worlds: &[Arc<World>]) -> Result<V
     for (m, world) in worlds.iter().enumerate() {
         let n = cfg.train.eval_scenarios / n_maps + usize::from(m < cfg.train.eval_scenarios % n_maps);
         let mut rng = rng::stream(cfg.seed, "eval-scenarios", m as u64);
+        // A stream of its own (drawn from only with `scenario.unseen` > 0), so the scenarios
+        // are those of a config without unseen obstacles.
+        let mut unseen_rng = rng::stream(cfg.seed, "eval-scenarios-unseen", m as u64);
         for s in cfg.scenario.uniform().sample_many(world, cfg.robot.radius, n, &mut rng)? {
-            out.push(EvalCase { map: m, scenario: s, unseen: Vec::new() });
-        }
-        if cfg.scenario.unseen > 0 {
-            // A stream of its own, so the scenarios are those of a config without them.
-            let mut rng = rng::stream(cfg.seed, "eval-scenarios-unseen", m as u64);
-            for case in out.iter_mut().filter(|c| c.map == m) {
-                let (start, goal) = (case.scenario.start.position(), case.scenario.goal);
-                case.unseen = unseen::draw_for_episode(
-                    world,
-                    cfg.robot.radius,
-                    &start,
-                    &goal,
-                    cfg.scenario.unseen,
-                    cfg.scenario.unseen_share,
-                    &mut rng,
-                )?;
-            }
+            let unseen = unseen::draw_for_episode(
+                world,
+                cfg.robot.radius,
+                &s.start.position(),
+                &s.goal,
+                cfg.scenario.unseen,
+                cfg.scenario.unseen_share,
+                &mut unseen_rng,
+            )?;
+            out.push(EvalCase { map: m, scenario: s, unseen });
         }
     }
     Ok(out)

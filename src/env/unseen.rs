@@ -55,13 +55,9 @@ pub fn place<R: Rng + ?Sized>(
     let (Some(start), Some(goal)) = (route.start(), route.end()) else {
         return Err(Error::Usage("unseen obstacles need a route with a start and a goal".into()));
     };
-    for _ in 0..SETS {
-        let Some(set) = draw_set(known, radius, route, n, rng) else { continue };
-        let world = driven_world(known, &set)?;
-        let plan = reference_path(&world, radius, &start, &goal, reference)?;
-        if plan.status.is_solved() {
-            return Ok(set);
-        }
+    let leaves_a_way = |world: &World| Ok(reference_path(world, radius, &start, &goal, reference)?.status.is_solved());
+    if let Some(set) = first_set(known, radius, route, n, SETS, rng, leaves_a_way)? {
+        return Ok(set);
     }
     Err(Error::Usage(format!(
         "map {}: could not place {n} unseen obstacles near the route from ({:.2}, {:.2}) to ({:.2}, {:.2}) \
@@ -109,14 +105,32 @@ pub fn draw_for_episode<R: Rng + ?Sized>(
     let Some(points) = field(known)?.descend(start, goal) else { return Ok(Vec::new()) };
     let route = Path::new(points);
     for k in (1..=n).rev() {
-        for _ in 0..TRAINING_SETS {
-            let Some(set) = draw_set(known, radius, &route, k, rng) else { continue };
-            if field(&driven_world(known, &set)?)?.reaches(start) {
-                return Ok(set);
-            }
+        if let Some(set) = first_set(known, radius, &route, k, TRAINING_SETS, rng, |w| Ok(field(w)?.reaches(start)))? {
+            return Ok(set);
         }
     }
     Ok(Vec::new())
+}
+
+/// The first of at most `tries` candidate sets of `n` obstacles along `route` whose world
+/// `leaves_a_way` accepts (the exact planner for `eval --unseen`, a grid for training), or
+/// `None`.
+fn first_set<R: Rng + ?Sized>(
+    known: &World,
+    radius: Real,
+    route: &Path,
+    n: usize,
+    tries: usize,
+    rng: &mut R,
+    mut leaves_a_way: impl FnMut(&World) -> Result<bool>,
+) -> Result<Option<Vec<Obstacle>>> {
+    for _ in 0..tries {
+        let Some(set) = draw_set(known, radius, route, n, rng) else { continue };
+        if leaves_a_way(&driven_world(known, &set)?)? {
+            return Ok(Some(set));
+        }
+    }
+    Ok(None)
 }
 
 /// One candidate set, or `None` when an obstacle found no place.

@@ -189,7 +189,7 @@ impl VecEnv {
         self.envs[i].set_world(world)
     }
 
-    /// The map an environment moves to after an episode on `map`.
+    /// The map environment `i` moves to after its episode (`scenario.map_order`).
     fn next_map(&mut self, i: usize) -> usize {
         match self.scenario.map_order {
             MapOrder::Turn => (self.slots[i].map + 1) % self.worlds.len(),
