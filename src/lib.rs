@@ -10,7 +10,7 @@
 //! | layer | modules |
 //! |---|---|
 //! | command line | [`cli`] |
-//! | the two jobs | [`train`], [`eval`] |
+//! | the jobs | [`train`], [`eval`], [`sweep`] |
 //! | what both jobs share | [`experiment`] |
 //! | the experiment file | [`config`] |
 //! | controllers, learning, the RL environment, generated worlds | [`drive`], [`rl`], [`env`], [`worldgen`] |
@@ -33,6 +33,7 @@ pub mod rng;
 pub mod run_dir;
 pub mod sim;
 pub mod stats;
+pub mod sweep;
 pub mod train;
 pub mod validate;
 pub mod worldgen;

@@ -38,6 +38,10 @@ pub struct EvalArgs {
     /// goal, success within 1 m, a 100 s limit, and the benchmark's metric per run.
     #[arg(long, requires = "suite", conflicts_with = "scenarios")]
     pub barn: bool,
+    /// Failed runs drawn in --suite's contact sheet failures.png, the first in map order
+    /// (0: no sheet; --no-figures also skips it).
+    #[arg(long, requires = "suite", default_value_t = DEFAULT_FAILURE_PANELS)]
+    pub failure_panels: usize,
     /// Robot radius for --suite, metres (BARN's Jackal: 0.3336). A policy keeps the radius
     /// it was trained at in its observation; the table says when the two differ.
     #[arg(long, requires = "suite")]
@@ -48,7 +52,7 @@ pub struct EvalArgs {
     /// Goal x,y in metres (default: the map's goal).
     #[arg(long)]
     pub goal: Option<String>,
-    /// Methods, comma-separated: prm-ddpg, prm, rrt, ddpg, prm-dwa, dwa.
+    /// Methods, comma-separated: prm-ddpg, prm, rrt, ddpg, prm-dwa, dwa, prm-ddpg-shield.
     #[arg(long, default_value = "prm-ddpg,prm,rrt,ddpg,prm-dwa,dwa")]
     pub methods: String,
     /// Master seed of the planners, scenarios and unseen obstacles.
@@ -92,6 +96,11 @@ const DEFAULT_RUNS: usize = 10;
 /// Smallest start-goal distance of `--scenarios` unless `--min-distance` says otherwise, metres.
 const DEFAULT_MIN_DISTANCE: f64 = 5.0;
 
+/// Panels of `failures.png` unless `--failure-panels` says otherwise.
+const DEFAULT_FAILURE_PANELS: usize = 48;
+/// Most panels of `failures.png`: 6 columns of 300-pixel maps, 50 rows.
+const MAX_FAILURE_PANELS: usize = 300;
+
 /// Range of `--radius`, metres (the robot config's own range).
 const MIN_RADIUS: f64 = 1e-3;
 const MAX_RADIUS: f64 = 10.0;
@@ -126,10 +135,19 @@ fn run_suite(
         policy_radius,
         progress: std::io::stderr().is_terminal(),
     };
-    // A suite writes no trajectories.json: keep only the shown runs' poses.
-    let evaluator = Evaluator::new(cfg, agent).keep_trajectories(false);
-    let report = run_suite_on(&evaluator, &suite.display().to_string(), &maps, &plan, &opts)?;
-    let written = write_suite(&report, &out)?;
+    if args.failure_panels > MAX_FAILURE_PANELS {
+        return Err(Error::Usage(format!(
+            "--failure-panels {}: at most {MAX_FAILURE_PANELS} panels fit one picture: pass a smaller number",
+            args.failure_panels
+        )));
+    }
+    let panels = if args.no_figures { 0 } else { args.failure_panels };
+    // A suite writes no trajectories.json: keep only the shown runs' poses and the failed runs
+    // its contact sheet draws.
+    let evaluator = Evaluator::new(cfg, agent).keep_trajectories(false).keep_failures(panels);
+    let suite_run = run_suite_on(&evaluator, &suite.display().to_string(), &maps, &plan, &opts)?;
+    let written = write_suite(&suite_run, &out)?;
+    let report = &suite_run.report;
     if let Some(line) = policy_line {
         super::say!("{line}")?;
     }
@@ -199,6 +217,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     cfg.drive = settings.drive;
     cfg.pursuit = settings.pursuit;
     cfg.dwa = settings.dwa;
+    cfg.shield = settings.shield;
     let trained_radius = cfg.robot.radius;
     if let Some(r) = args.radius {
         if !(r.is_finite() && (MIN_RADIUS..=MAX_RADIUS).contains(&r)) {

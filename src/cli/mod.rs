@@ -21,6 +21,7 @@ pub mod eval;
 pub mod map;
 pub mod plan;
 pub mod plot;
+pub mod sweep;
 pub mod train;
 
 /// Lets `prm-ddpg eval ... | head` (and the examples) end quietly, as other command-line
@@ -67,6 +68,9 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// Draw a training run's curves (reward, evaluation success, critic loss, mean Q).
     Plot(plot::PlotArgs),
+    /// Train a grid of settings times seeds (here, or emitted for Slurm / GNU parallel) and
+    /// report over seeds (`sweep report DIR`).
+    Sweep(sweep::SweepArgs),
 }
 
 /// Runs a parsed command line.
@@ -77,6 +81,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Plan(args) => plan::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Plot(args) => plot::run(args),
+        Command::Sweep(args) => sweep::run(args),
     }
 }
 

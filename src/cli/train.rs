@@ -30,6 +30,14 @@ pub struct TrainArgs {
     /// No progress bar; print only the final summary.
     #[arg(long)]
     pub quiet: bool,
+    /// Override one key of the experiment file (repeatable): `--set agent.actor_lr=3e-4
+    /// --set agent.actor_hidden=[64,64]`. Values are TOML; checked like the file.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Also write the run's final metrics (steps, time, final and best evaluation) to this
+    /// JSON file when it finishes, for an external tuner to read.
+    #[arg(long, value_name = "FILE")]
+    pub result_json: Option<PathBuf>,
 }
 
 /// The signals that stop `train` cleanly, and which one came.
@@ -94,7 +102,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
         (None, Some(dir)) => dir.join(CONFIG_FILE),
         (None, None) => PathBuf::from(DEFAULT_CONFIG),
     };
-    let mut cfg = super::load_config(&config_path)?;
+    let cfg = super::load_config(&config_path)?;
+    let overrides: Vec<crate::config::Override> = args.set.iter().map(|s| s.parse()).collect::<Result<_>>()?;
+    let mut cfg = crate::config::apply_overrides(&cfg, &overrides, &config_path)?;
     if let Some(seed) = args.seed {
         cfg.seed = seed;
     }
@@ -142,6 +152,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
                 out.display()
             ),
         });
+    }
+    if let Some(path) = &args.result_json {
+        crate::train::write_result_json(&s, &out, path)?;
     }
     let eval = s
         .last_eval

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::drive::{DriveLimits, DwaConfig, NavConfig, PursuitConfig};
+use crate::drive::{DriveLimits, DwaConfig, NavConfig, PursuitConfig, ShieldConfig};
 use crate::env::{EnvConfig, RewardConfig, ScenarioConfig};
 use crate::error::{Error, FieldError, Result};
 use crate::io::{MAX_CONFIG_FILE_BYTES, parse_toml_str, read_text_limited};
@@ -24,10 +24,12 @@ use crate::sim::robot::{ACTION_DIM, RobotConfig};
 use crate::validate::Validate;
 
 mod map;
+mod overrides;
 mod renamed;
 mod train;
 
 pub use map::{GenerateSpec, MAX_GENERATED_WORLDS, MapSection};
+pub use overrides::{Override, apply_overrides};
 pub use renamed::{RENAMED_KEYS, get as value_at};
 pub use train::{EscapeConfig, TrainConfig};
 
@@ -79,6 +81,8 @@ pub struct ExperimentConfig {
     /// The Dynamic Window Approach, the classical local planner of `eval`'s `prm-dwa` and
     /// `dwa`.
     pub dwa: DwaConfig,
+    /// When DWA's collision check overrides the policy (`eval`'s `prm-ddpg-shield`).
+    pub shield: ShieldConfig,
 }
 
 impl Validate for ExperimentConfig {
@@ -96,6 +100,27 @@ impl Validate for ExperimentConfig {
         self.drive.validate()?;
         self.pursuit.validate()?;
         self.dwa.validate()?;
+        self.shield.validate()?;
+        if self.shield.horizon_s > self.dwa.horizon_s {
+            return Err(FieldError::new(
+                "shield.horizon_s",
+                self.shield.horizon_s,
+                format!(
+                    "must be at most dwa.horizon_s ({} s): DWA gathers the points the shield checks only that far                      ahead; lower shield.horizon_s or raise dwa.horizon_s",
+                    self.dwa.horizon_s
+                ),
+            ));
+        }
+        if self.shield.inflation > self.dwa.inflation + self.dwa.clearance_range {
+            return Err(FieldError::new(
+                "shield.inflation",
+                self.shield.inflation,
+                format!(
+                    "must be at most dwa.inflation + dwa.clearance_range ({} m), the margin DWA gathers points                      within; lower shield.inflation or raise dwa.clearance_range",
+                    self.dwa.inflation + self.dwa.clearance_range
+                ),
+            ));
+        }
         let obs_dim = crate::env::obs_dim(self.lidar.beams);
         let replay_bytes = replay_bytes(self.agent.buffer_capacity, obs_dim, ACTION_DIM).unwrap_or(u64::MAX);
         if replay_bytes > MAX_REPLAY_BYTES {

@@ -539,6 +539,24 @@ impl Dwa {
         Ok(self.choose(&pose, sensed.velocity, &target, escaping))
     }
 
+    /// Whether the command `(v, w)`, held for `horizon_s` from `pose`, keeps the disc at least
+    /// `inflation` from every point gathered at the last [`Dwa::step`] (or, when it is closer
+    /// already, no closer than now), checked every `sim_step_s` along the exact arc. What the
+    /// policy's shield ([`crate::drive::shield`]) asks; `horizon_s` and `inflation` must stay
+    /// within this controller's reach (`horizon_s` and `inflation + clearance_range`).
+    pub fn admissible(&self, pose: &Pose, v: Real, w: Real, horizon_s: Real, inflation: Real) -> bool {
+        let radius = self.robot.radius();
+        let here = pose.position();
+        let now_d2 = self.local.iter().map(|p| (p - here).norm_squared()).fold(Real::INFINITY, Real::min);
+        let limit = (radius + inflation).min(now_d2.sqrt() - NO_CLOSER_SLACK).max(radius + CONTACT_TOLERANCE);
+        let limit2 = limit * limit;
+        let steps = (horizon_s / self.cfg.sim_step_s).round().max(1.0) as usize;
+        (1..=steps).all(|k| {
+            let p = integrate(*pose, v, w, k as Real * self.cfg.sim_step_s).position();
+            self.local.iter().all(|q| (q - p).norm_squared() >= limit2)
+        })
+    }
+
     /// How far from the robot a point can matter this step: the farthest a trajectory
     /// reaches, plus the disc, the inflation and the clearance range.
     fn reach(&self) -> Real {

@@ -3,7 +3,8 @@
 //! - [`pursuit`]: pure pursuit along a planned path (the paper's PRM and RRT baselines);
 //! - [`follower`]: hands a planner's waypoints one at a time to a local controller such as
 //!   the learned policy (PRM-DDPG, paper section III-E) or DWA;
-//! - [`dwa`]: the Dynamic Window Approach, the classical local planner ROS users run.
+//! - [`dwa`]: the Dynamic Window Approach, the classical local planner ROS users run;
+//! - [`shield`]: the policy behind DWA's collision check (`prm-ddpg-shield`).
 //!
 //! Every controller drives under the same [`DriveLimits`] (`[drive]` in the experiment
 //! file) through [`run_loop`], so arrival, collision and time-out mean the same for every
@@ -13,6 +14,7 @@ pub mod dwa;
 pub mod follower;
 pub mod limits;
 pub mod pursuit;
+pub mod shield;
 
 use serde::{Deserialize, Serialize};
 
@@ -28,6 +30,7 @@ pub use follower::{
 };
 pub use limits::DriveLimits;
 pub use pursuit::{PursuitConfig, pursue};
+pub use shield::{ShieldConfig, Shielded};
 
 /// A simulated drive along a route.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

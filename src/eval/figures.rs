@@ -4,9 +4,9 @@
 
 use std::path::Path;
 
-use super::{Evaluation, Method, Run};
+use super::{Evaluation, FailedRun, Method, Run};
 use crate::error::Result;
-use crate::plot::{Layer, Rgb, Scene, render_grid};
+use crate::plot::{Layer, Rgb, Scene, render_grid, render_sheet};
 
 /// Colour of unseen obstacles: they are not on the map the planners read.
 pub const UNSEEN: Rgb = Rgb(230, 120, 20);
@@ -14,6 +14,10 @@ pub const UNSEEN: Rgb = Rgb(230, 120, 20);
 pub const SHORTEST: Rgb = Rgb(120, 120, 120);
 /// Panels per row.
 const COLUMNS: usize = 3;
+/// Panels per row of a contact sheet.
+const SHEET_COLUMNS: usize = 6;
+/// Longest side of a contact sheet's map, pixels.
+const SHEET_PANEL_PX: u32 = 300;
 
 /// The colour a method is drawn in, the same in every figure.
 pub fn method_color(m: Method) -> Rgb {
@@ -64,7 +68,7 @@ pub fn draw_paths(eval: &Evaluation, path: &Path) -> Result<()> {
                     width: 1,
                     label: Some(format!("{} path", p.kind.name().to_uppercase())),
                 });
-                if matches!(run.record.method, Method::PrmDdpg | Method::PrmDwa) {
+                if run.record.method.follows_waypoints() {
                     scene.layers.push(Layer::Points {
                         points: planned.points.clone(),
                         color: Rgb(60, 60, 60),
@@ -104,4 +108,44 @@ pub fn draw_paths(eval: &Evaluation, path: &Path) -> Result<()> {
     }
     scenes.push(all);
     render_grid(&scenes, COLUMNS.min(scenes.len()), path)
+}
+
+/// Writes the contact sheet of failed runs to `path`: one small panel per run with the map,
+/// its unseen obstacles, the planned path and the driven trajectory, titled with the map, the
+/// method, the case and how it ended, so a user sees at a glance where and how methods fail.
+pub fn draw_failures(failures: &[FailedRun], path: &Path) -> Result<()> {
+    let scenes: Vec<Scene> = failures
+        .iter()
+        .map(|f| {
+            let r = &f.run.record;
+            let end = match r.outcome {
+                super::RunOutcome::NoPlan => "no plan".to_string(),
+                o => format!("{} {:.1} m", o.as_str(), r.driven_length),
+            };
+            let mut scene =
+                Scene::new(&f.known, format!("{} {} c{} r{}: {end}", f.map, r.method.label(), r.case, r.run));
+            scene.legend = false;
+            scene.start = Some(f.case.start.position());
+            scene.goal = Some(f.case.goal);
+            if !f.case.unseen.is_empty() {
+                scene.layers.push(Layer::Obstacles { obstacles: f.case.unseen.clone(), color: UNSEEN, label: None });
+            }
+            if let Some(planned) = f.run.planned.as_ref().and_then(|p| p.plan.path.as_ref()) {
+                scene.layers.push(Layer::Polyline {
+                    points: planned.points.clone(),
+                    color: Rgb(60, 60, 60),
+                    width: 1,
+                    label: None,
+                });
+            }
+            scene.layers.push(Layer::Polyline {
+                points: f.run.trajectory.iter().map(|p| p.position()).collect(),
+                color: method_color(r.method),
+                width: 2,
+                label: None,
+            });
+            scene
+        })
+        .collect();
+    render_sheet(&scenes, SHEET_COLUMNS.min(scenes.len()), SHEET_PANEL_PX, path)
 }

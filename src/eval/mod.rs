@@ -24,7 +24,7 @@ use std::sync::Arc;
 use rand::Rng;
 
 use crate::config::ExperimentConfig;
-use crate::drive::{Dwa, PolicyController, Replanner, drive_waypoints_replanning, pursue};
+use crate::drive::{Dwa, PolicyController, Replanner, Shielded, drive_waypoints_replanning, pursue};
 use crate::env::ScenarioConfig;
 use crate::error::{Error, Result};
 use crate::experiment::make_env;
@@ -37,7 +37,7 @@ use crate::sim::world::World;
 
 pub use output::{Outputs, write_outputs};
 pub use report::{MethodSummary, Report, Stat, Timing, wilson_interval};
-pub use suite::{SuiteOptions, SuiteReport, run_suite, suite_maps, write_suite};
+pub use suite::{FailedRun, SuiteOptions, SuiteReport, SuiteRun, run_suite, suite_maps, write_suite};
 pub use types::{Case, EvalPlan, Evaluation, Method, Run, RunOutcome, RunRecord, Trajectory};
 
 /// Most planner seeds per case and most scenarios accepted.
@@ -70,6 +70,8 @@ pub struct Evaluator {
     robot: DiffDrive,
     /// Keep every run's poses in [`Evaluation::trajectories`] (for `trajectories.json`).
     keep_trajectories: bool,
+    /// Failed runs kept whole in [`Evaluation::failures`].
+    keep_failures: usize,
 }
 
 impl Evaluator {
@@ -77,7 +79,7 @@ impl Evaluator {
     /// `agent` where a method needs the policy.
     pub fn new(cfg: ExperimentConfig, agent: Option<Agent>) -> Self {
         let robot = DiffDrive::new(cfg.robot.clone());
-        Self { cfg, agent, robot, keep_trajectories: true }
+        Self { cfg, agent, robot, keep_trajectories: true, keep_failures: 0 }
     }
 
     /// Whether to keep every run's poses (default true). Without them an evaluation holds only
@@ -85,6 +87,19 @@ impl Evaluator {
     pub fn keep_trajectories(mut self, keep: bool) -> Self {
         self.keep_trajectories = keep;
         self
+    }
+
+    /// How many failed runs to keep whole (record, plan and poses) in [`Evaluation::failures`]
+    /// (default 0). Bounded so that a suite of thousands of failures holds only what its
+    /// contact sheet draws.
+    pub fn keep_failures(mut self, n: usize) -> Self {
+        self.keep_failures = n;
+        self
+    }
+
+    /// How many failed runs an evaluation keeps whole ([`Evaluator::keep_failures`]).
+    pub fn kept_failures(&self) -> usize {
+        self.keep_failures
     }
 
     /// The experiment settings in use.
@@ -283,6 +298,7 @@ impl Evaluator {
         let mut records = Vec::new();
         let mut shown = Vec::new();
         let mut trajectories = Vec::new();
+        let mut failures = Vec::new();
         for (c, case) in cases.iter().enumerate() {
             let actual = if case.unseen.is_empty() {
                 known.clone()
@@ -304,6 +320,9 @@ impl Evaluator {
                     }
                     // Scenarios show a case's only run; the query shows one seed, and the
                     // policy alone (which runs only once) beside it.
+                    if r.record.outcome != RunOutcome::Success && failures.len() < self.keep_failures {
+                        failures.push(r.clone());
+                    }
                     let show =
                         if scenarios { c == plan.show } else { run == plan.show || r.record.method.deterministic() };
                     if show {
@@ -315,7 +334,7 @@ impl Evaluator {
         let report = Report::new(known.name(), plan, scenarios, cases, records.clone());
         let timing = report::timings(&plan.methods, &records);
         let shown_case = if scenarios { plan.show } else { 0 };
-        Ok(Evaluation { report, timing, shown, shown_case, trajectories, known })
+        Ok(Evaluation { report, timing, shown, shown_case, trajectories, failures, known })
     }
 
     /// Runs every method once on a case with planner seed number `seed_index`. The policy
@@ -391,6 +410,7 @@ impl Evaluator {
             switches: None,
             turn_steps: None,
             escapes: None,
+            overrides: None,
             replans: None,
             planning_time_s: planned.as_ref().map(|p| p.total_time_s()),
         };
@@ -425,30 +445,49 @@ impl Evaluator {
                 record.escapes = Some(dwa.escapes());
                 wd.drive
             }
-            (Method::PrmDdpg | Method::Ddpg, Some(agent)) => {
+            (Method::PrmDdpg | Method::Ddpg | Method::PrmDdpgShield, Some(agent)) => {
                 let waypoints = match method {
-                    Method::PrmDdpg => path.as_ref().map(|p| p.points.clone()).unwrap_or_default(),
-                    _ => vec![case.goal],
+                    Method::Ddpg => vec![case.goal],
+                    _ => path.as_ref().map(|p| p.points.clone()).unwrap_or_default(),
                 };
                 let mut env = make_env(&self.cfg, actual.clone())?;
-                let mut policy = PolicyController::new(env.obs_dim(), |obs: &[f32]| {
+                let policy = PolicyController::new(env.obs_dim(), |obs: &[f32]| {
                     let a = agent.act(obs, 1)?;
                     Ok([a[0], a[1]])
                 });
                 let mut replan = self.replanner(replan_seed);
-                let replanner = (method == Method::PrmDdpg && nav.replan)
+                let replanner = (method != Method::Ddpg && nav.replan)
                     .then(|| Replanner { plan: &mut replan, start_clearance: self.planning_radius() });
-                let wd = drive_waypoints_replanning(
-                    &mut env,
-                    known,
-                    &waypoints,
-                    case.start,
-                    nav,
-                    limits,
-                    &mut policy,
-                    replanner,
-                )?;
-                if method == Method::PrmDdpg {
+                let wd = if method == Method::PrmDdpgShield {
+                    let dwa = Dwa::new(&self.cfg.dwa, &self.robot, &self.cfg.lidar);
+                    let mut shielded = Shielded::new(policy, dwa, &self.cfg.shield);
+                    let wd = drive_waypoints_replanning(
+                        &mut env,
+                        known,
+                        &waypoints,
+                        case.start,
+                        nav,
+                        limits,
+                        &mut shielded,
+                        replanner,
+                    )?;
+                    record.overrides = Some(shielded.overrides());
+                    record.escapes = Some(shielded.escapes());
+                    wd
+                } else {
+                    let mut policy = policy;
+                    drive_waypoints_replanning(
+                        &mut env,
+                        known,
+                        &waypoints,
+                        case.start,
+                        nav,
+                        limits,
+                        &mut policy,
+                        replanner,
+                    )?
+                };
+                if method != Method::Ddpg {
                     record.switches = Some(wd.switches.len());
                     record.replans = nav.replan.then_some(wd.replans);
                 }

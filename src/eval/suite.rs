@@ -18,12 +18,13 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use serde::{Deserialize, Serialize};
 
-use super::{EvalPlan, Evaluator, Method, Report, RunOutcome};
+use super::{Case, EvalPlan, Evaluator, Method, Report, Run, RunOutcome};
 use crate::config::ExperimentConfig;
 use crate::error::{Error, Result};
 use crate::sim::barn;
 use crate::sim::geometry::Real;
 use crate::sim::maps::load_map;
+use crate::sim::world::World;
 use crate::stats::{median, wilson_interval};
 
 /// File endings a suite folder's maps have (TOML maps, ROS `.yaml` maps, Gazebo worlds);
@@ -157,6 +158,30 @@ impl MapResult {
     }
 }
 
+/// A failed run kept for the contact sheet: the map it ran on, its case and the run itself.
+#[derive(Debug, Clone)]
+pub struct FailedRun {
+    /// The map's file name, as tables show it.
+    pub map: String,
+    /// The map the planners used.
+    pub known: Arc<World>,
+    /// The case (start, goal, unseen obstacles).
+    pub case: Case,
+    /// The run: record, plan and poses.
+    pub run: Run,
+}
+
+/// A finished suite: the deterministic report and the failed runs kept whole for
+/// `failures.png` (the first [`Evaluator::keep_failures`] of them in map order, then record
+/// order, so the same for any number of threads).
+#[derive(Debug, Clone)]
+pub struct SuiteRun {
+    /// Tables and every map's report.
+    pub report: SuiteReport,
+    /// The failed runs the contact sheet draws.
+    pub failures: Vec<FailedRun>,
+}
+
 /// A rate with its Wilson 95% interval.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Rate {
@@ -238,7 +263,7 @@ pub fn run_suite(
     maps: &[PathBuf],
     plan: &EvalPlan,
     opts: &SuiteOptions,
-) -> Result<SuiteReport> {
+) -> Result<SuiteRun> {
     if maps.is_empty() {
         return Err(Error::Usage(format!("--suite {suite}: no maps")));
     }
@@ -254,7 +279,7 @@ pub fn run_suite(
     };
     let next = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);
-    let slots: Vec<Mutex<Option<Result<MapResult>>>> = maps.iter().map(|_| Mutex::new(None)).collect();
+    let slots: Vec<Mutex<Option<MapOutcome>>> = maps.iter().map(|_| Mutex::new(None)).collect();
     std::thread::scope(|scope| {
         for _ in 0..jobs {
             scope.spawn(|| {
@@ -279,9 +304,14 @@ pub fn run_suite(
     });
     bar.finish_and_clear();
     let mut results = Vec::with_capacity(maps.len());
+    let mut failures = Vec::new();
     for slot in slots {
         match slot.into_inner() {
-            Ok(Some(Ok(r))) => results.push(r),
+            Ok(Some(Ok((r, failed)))) => {
+                results.push(r);
+                let room = evaluator.kept_failures().saturating_sub(failures.len());
+                failures.extend(failed.into_iter().take(room));
+            }
             Ok(Some(Err(e))) => return Err(e),
             // Not run because an earlier-taken map failed: that failure comes later in order.
             Ok(None) => {}
@@ -293,7 +323,7 @@ pub fn run_suite(
     }
     let cfg = evaluator.config();
     let methods = plan.methods.iter().map(|&m| summarise(m, &results)).collect();
-    Ok(SuiteReport {
+    let report = SuiteReport {
         suite: suite.to_string(),
         seed: plan.seed,
         mode: if opts.scenarios.is_some() { "scenarios" } else { "query" }.to_string(),
@@ -304,11 +334,16 @@ pub fn run_suite(
         time_limit_s: cfg.drive.time_limit_s,
         methods,
         maps: results,
-    })
+    };
+    Ok(SuiteRun { report, failures })
 }
 
-/// One map: loaded, evaluated, and scored under BARN's protocol when asked.
-fn run_map(evaluator: &Evaluator, file: &Path, plan: &EvalPlan, opts: &SuiteOptions) -> Result<MapResult> {
+/// What one map of a suite gives: its result and its failed runs, or why it could not run.
+type MapOutcome = Result<(MapResult, Vec<FailedRun>)>;
+
+/// One map: loaded, evaluated, and scored under BARN's protocol when asked; with the failed
+/// runs the evaluator kept.
+fn run_map(evaluator: &Evaluator, file: &Path, plan: &EvalPlan, opts: &SuiteOptions) -> MapOutcome {
     let name = file.file_name().map_or_else(|| file.display().to_string(), |n| n.to_string_lossy().into_owned());
     let in_map = |e: Error| match e {
         // Errors that already name a file keep it; the rest gain the map's.
@@ -325,7 +360,7 @@ fn run_map(evaluator: &Evaluator, file: &Path, plan: &EvalPlan, opts: &SuiteOpti
     }
     let map = load_map(file)?;
     let known = Arc::new(map.world);
-    let report = match opts.scenarios {
+    let evaluation = match opts.scenarios {
         Some(n) => evaluator.scenarios(known, n, opts.min_distance, &EvalPlan { runs: 1, show: 0, ..plan.clone() }),
         None => {
             let (Some(start), Some(goal)) = (map.start, map.goal) else {
@@ -338,8 +373,16 @@ fn run_map(evaluator: &Evaluator, file: &Path, plan: &EvalPlan, opts: &SuiteOpti
             evaluator.query_facing(known, start, heading, goal, &EvalPlan { show: 0, ..plan.clone() })
         }
     }
-    .map_err(in_map)?
-    .report;
+    .map_err(in_map)?;
+    let failures = evaluation
+        .failures
+        .into_iter()
+        .filter_map(|run| {
+            let case = evaluation.report.cases.get(run.record.case)?.clone();
+            Some(FailedRun { map: name.clone(), known: evaluation.known.clone(), case, run })
+        })
+        .collect();
+    let report = evaluation.report;
     let barn = if opts.barn {
         let reference_length = barn::world_reference_length(file)?;
         let metric = report
@@ -351,7 +394,7 @@ fn run_map(evaluator: &Evaluator, file: &Path, plan: &EvalPlan, opts: &SuiteOpti
     } else {
         None
     };
-    Ok(MapResult { name, file: file.to_path_buf(), report, barn })
+    Ok((MapResult { name, file: file.to_path_buf(), report, barn }, failures))
 }
 
 /// `method` over every map.
@@ -503,9 +546,11 @@ impl SuiteReport {
     }
 }
 
-/// Writes `suite.md`, `suite.csv` and `results.json` (every map's report and the summary)
-/// into `dir`, creating it. Returns the files written.
-pub fn write_suite(report: &SuiteReport, dir: &Path) -> Result<Vec<PathBuf>> {
+/// Writes `suite.md`, `suite.csv`, `results.json` (every map's report and the summary) and,
+/// when runs failed and were kept, the contact sheet `failures.png` into `dir`, creating it.
+/// Returns the files written.
+pub fn write_suite(suite: &SuiteRun, dir: &Path) -> Result<Vec<PathBuf>> {
+    let report = &suite.report;
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, "cannot create directory", e))?;
     let json = serde_json::to_string_pretty(report)
         .map(|s| s + "\n")
@@ -514,6 +559,11 @@ pub fn write_suite(report: &SuiteReport, dir: &Path) -> Result<Vec<PathBuf>> {
     for (name, text) in [("suite.md", report.markdown()), ("suite.csv", report.csv()), ("results.json", json)] {
         let p = dir.join(name);
         std::fs::write(&p, text).map_err(|e| Error::io(&p, "cannot write", e))?;
+        written.push(p);
+    }
+    if !suite.failures.is_empty() {
+        let p = dir.join("failures.png");
+        super::figures::draw_failures(&suite.failures, &p)?;
         written.push(p);
     }
     Ok(written)

@@ -35,12 +35,17 @@ pub enum Method {
     /// The Dynamic Window Approach following the exact shortest path on the known map.
     #[serde(rename = "dwa")]
     Dwa,
+    /// PRM waypoints driven by the policy behind DWA's collision check, which drives instead
+    /// wherever the policy's command would come too near a lidar hit ([`crate::drive::shield`]).
+    #[serde(rename = "prm-ddpg-shield")]
+    PrmDdpgShield,
 }
 
 impl Method {
     /// All methods, in the order tables list them (the paper's Table I order, then DDPG, then
-    /// the classical local planner).
-    pub const ALL: [Method; 6] = [Method::PrmDdpg, Method::Prm, Method::Rrt, Method::Ddpg, Method::PrmDwa, Method::Dwa];
+    /// the classical local planner, then the shielded policy).
+    pub const ALL: [Method; 7] =
+        [Method::PrmDdpg, Method::Prm, Method::Rrt, Method::Ddpg, Method::PrmDwa, Method::Dwa, Method::PrmDdpgShield];
 
     /// Command-line and file name.
     pub fn name(self) -> &'static str {
@@ -51,6 +56,7 @@ impl Method {
             Method::Ddpg => "ddpg",
             Method::PrmDwa => "prm-dwa",
             Method::Dwa => "dwa",
+            Method::PrmDdpgShield => "prm-ddpg-shield",
         }
     }
 
@@ -63,18 +69,25 @@ impl Method {
             Method::Ddpg => "DDPG",
             Method::PrmDwa => "PRM-DWA",
             Method::Dwa => "DWA",
+            Method::PrmDdpgShield => "PRM-DDPG+shield",
         }
     }
 
     /// Whether the method drives with the learned policy.
     pub fn uses_policy(self) -> bool {
-        matches!(self, Method::PrmDdpg | Method::Ddpg)
+        matches!(self, Method::PrmDdpg | Method::Ddpg | Method::PrmDdpgShield)
+    }
+
+    /// Whether the method hands PRM's waypoints to a local controller through the follower
+    /// (rather than pursuing a path or aiming at the goal).
+    pub fn follows_waypoints(self) -> bool {
+        matches!(self, Method::PrmDdpg | Method::PrmDwa | Method::PrmDdpgShield)
     }
 
     /// The global planner the method starts with, if any.
     pub fn planner(self) -> Option<PlannerKind> {
         match self {
-            Method::PrmDdpg | Method::Prm | Method::PrmDwa => Some(PlannerKind::Prm),
+            Method::PrmDdpg | Method::Prm | Method::PrmDwa | Method::PrmDdpgShield => Some(PlannerKind::Prm),
             Method::Rrt => Some(PlannerKind::Rrt),
             Method::Dwa => Some(PlannerKind::Reference),
             Method::Ddpg => None,
@@ -194,6 +207,9 @@ pub struct RunRecord {
     /// Stuck recoveries DWA started (`dwa.stuck_window_s`), for the DWA methods.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub escapes: Option<usize>,
+    /// Steps DWA drove instead of the policy (`prm-ddpg-shield`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub overrides: Option<usize>,
     /// Routes planned again when stuck (`nav.replan`), for the waypoint followers.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub replans: Option<usize>,
@@ -273,6 +289,10 @@ pub struct Evaluation {
     /// Every run's trajectory, in the order of `report.records` (empty unless the evaluator
     /// keeps them, [`crate::eval::Evaluator::keep_trajectories`]).
     pub trajectories: Vec<Trajectory>,
+    /// The first failed runs (collisions, time-outs, no plan), in the order of
+    /// `report.records`, at most [`crate::eval::Evaluator::keep_failures`] of them: what a
+    /// suite's contact sheet (`failures.png`) draws.
+    pub failures: Vec<Run>,
     /// The map the planners used.
     pub known: Arc<World>,
 }

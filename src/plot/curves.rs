@@ -62,6 +62,12 @@ impl Log {
     }
 }
 
+/// Columns `x` and `y` of the CSV log at `path` as points (thinned to [`MAX_POINTS`]), with
+/// errors naming the file, line and column of a damaged cell.
+pub fn log_points(path: &Path, x: &str, y: &str) -> Result<Vec<(f64, f64)>> {
+    Log::read(path)?.xy(x, y)
+}
+
 /// Keeps at most [`MAX_POINTS`] evenly spaced points, always the last.
 fn thin(points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
     if points.len() <= MAX_POINTS {

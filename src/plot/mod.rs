@@ -45,13 +45,14 @@ impl Rgb {
     /// Roadmap / tree edges.
     pub const GRAPH: Rgb = Rgb(170, 190, 230);
     /// A palette for methods, in order.
-    pub const PALETTE: [Rgb; 6] = [
+    pub const PALETTE: [Rgb; 7] = [
         Rgb(31, 119, 180),
         Rgb(214, 39, 40),
         Rgb(44, 160, 44),
         Rgb(148, 103, 189),
         Rgb(255, 127, 14),
         Rgb(23, 190, 207),
+        Rgb(140, 86, 75),
     ];
 
     fn color(self) -> RGBColor {
@@ -122,12 +123,14 @@ pub struct Scene<'a> {
     pub goal: Option<Point>,
     /// Layers, drawn in order.
     pub layers: Vec<Layer>,
+    /// Draw the legend box (off for a contact sheet's small panels, which it would cover).
+    pub legend: bool,
 }
 
 impl<'a> Scene<'a> {
-    /// A scene of `world` with no layers.
+    /// A scene of `world` with no layers, with a legend.
     pub fn new(world: &'a World, title: impl Into<String>) -> Self {
-        Self { world, title: title.into(), start: None, goal: None, layers: Vec::new() }
+        Self { world, title: title.into(), start: None, goal: None, layers: Vec::new(), legend: true }
     }
 }
 
@@ -139,16 +142,17 @@ fn register_font() {
     });
 }
 
-/// Pixel size of one panel for `world`, keeping one metre the same length on both axes.
-fn panel_size(world: &World) -> (u32, u32) {
+/// Pixel size of one panel for `world`, keeping one metre the same length on both axes and
+/// the longest side between `min_px` and `max_px` pixels.
+fn panel_size(world: &World, min_px: f64, max_px: f64) -> (u32, u32) {
     let (w, h) = (world.width(), world.height());
     let mut scale = PX_PER_METRE;
     let longest = w.max(h);
-    if longest * scale > MAX_PANEL_PX {
-        scale = MAX_PANEL_PX / longest;
+    if longest * scale > max_px {
+        scale = max_px / longest;
     }
-    if longest * scale < MIN_PANEL_PX {
-        scale = MIN_PANEL_PX / longest;
+    if longest * scale < min_px {
+        scale = min_px / longest;
     }
     // Margins for the axes and the caption.
     ((w * scale) as u32 + 70, (h * scale) as u32 + 80)
@@ -169,7 +173,22 @@ pub fn render_grid(scenes: &[Scene], columns: usize, path: &Path) -> Result<()> 
     if scenes.is_empty() {
         return Err(Error::internal("nothing to draw"));
     }
-    let (pw, ph) = scenes.iter().map(|s| panel_size(s.world)).fold((0, 0), |(a, b), (w, h)| (a.max(w), b.max(h)));
+    let (pw, ph) = scenes
+        .iter()
+        .map(|s| panel_size(s.world, MIN_PANEL_PX, MAX_PANEL_PX))
+        .fold((0, 0), |(a, b), (w, h)| (a.max(w), b.max(h)));
+    write_figure(&Figure::Maps(scenes), columns, (pw, ph), path)
+}
+
+/// Writes scenes as a contact sheet: rows of `columns` small panels, each map drawn with its
+/// longest side `panel_px` pixels, so dozens of runs fit one picture (`.svg` or `.png`).
+pub fn render_sheet(scenes: &[Scene], columns: usize, panel_px: u32, path: &Path) -> Result<()> {
+    if scenes.is_empty() {
+        return Err(Error::internal("nothing to draw"));
+    }
+    let px = f64::from(panel_px);
+    let (pw, ph) =
+        scenes.iter().map(|s| panel_size(s.world, px, px)).fold((0, 0), |(a, b), (w, h)| (a.max(w), b.max(h)));
     write_figure(&Figure::Maps(scenes), columns, (pw, ph), path)
 }
 
@@ -319,9 +338,14 @@ fn draw_chart<DB: DrawingBackend>(
         .draw()?;
     for s in &chart.series {
         let style = s.color.color().stroke_width(s.width);
-        c.draw_series(LineSeries::new(s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()), style))?
-            .label(s.label.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+        let drawn = c.draw_series(LineSeries::new(
+            s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()),
+            style,
+        ))?;
+        // A series without a label (the second of a pair) stays out of the legend.
+        if !s.label.is_empty() {
+            drawn.label(s.label.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+        }
     }
     if !chart.series.is_empty() {
         c.configure_series_labels()
@@ -423,7 +447,7 @@ fn draw_scene<DB: DrawingBackend>(
                 .legend(move |(x, y)| Circle::new((x + 9, y), 5, style));
         }
     }
-    if has_legend {
+    if has_legend && scene.legend {
         chart
             .configure_series_labels()
             .background_style(WHITE.mix(0.85))

@@ -79,12 +79,38 @@ pub struct TrainSummary {
     pub reason: StopReason,
     /// The evaluation at the end of the run.
     pub last_eval: Option<EvalPoint>,
+    /// The best periodic evaluation, the one `best.bin` holds (none when no periodic
+    /// evaluation ran: then `best.bin` is the final policy).
+    #[serde(default)]
+    pub best_eval: Option<EvalPoint>,
     /// Wall-clock seconds of this invocation.
     pub seconds: f64,
     /// What a resume repaired in the run's logs (a missing log started again, damaged rows
     /// dropped), for the user to read.
     #[serde(default)]
     pub repairs: Vec<String>,
+}
+
+/// What `train --result-json` writes: the summary and where the run is.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunResult {
+    /// The run directory.
+    pub run_dir: PathBuf,
+    /// The summary of this invocation.
+    #[serde(flatten)]
+    pub summary: TrainSummary,
+}
+
+/// Writes `summary` of the run in `out` as JSON to `path` (atomically, so a tuner polling for
+/// the file never reads half of it).
+pub fn write_result_json(summary: &TrainSummary, out: &Path, path: &Path) -> Result<()> {
+    let result = RunResult { run_dir: out.to_path_buf(), summary: summary.clone() };
+    let json = serde_json::to_vec_pretty(&result)
+        .map_err(|e| Error::internal(format!("cannot serialise the run's result: {e}")))?;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, "cannot create directory", e))?;
+    }
+    write_atomic(path, &json)
 }
 
 /// Options of one invocation that are not part of the experiment.
@@ -271,6 +297,7 @@ impl Trainer {
                 updates: self.agent.updates(),
                 reason,
                 last_eval: self.state.last_eval,
+                best_eval: self.state.best_eval,
                 seconds: started.elapsed().as_secs_f64(),
                 repairs: std::mem::take(&mut self.repairs),
             });
@@ -302,6 +329,7 @@ impl Trainer {
             updates: self.agent.updates(),
             reason,
             last_eval: Some(final_eval),
+            best_eval: self.state.best_eval,
             seconds: started.elapsed().as_secs_f64(),
             repairs: std::mem::take(&mut self.repairs),
         })
