@@ -461,6 +461,8 @@ pub struct Dwa {
     ranges: Vec<Real>,
     /// Recoveries started so far.
     escapes: usize,
+    /// How the last step's command was chosen.
+    last_mode: Option<Mode>,
 }
 
 impl Dwa {
@@ -480,6 +482,7 @@ impl Dwa {
             local: Vec::new(),
             wide: Vec::new(),
             escapes: 0,
+            last_mode: None,
         }
     }
 
@@ -504,6 +507,12 @@ impl Dwa {
     /// Stuck recoveries started so far.
     pub fn escapes(&self) -> usize {
         self.escapes
+    }
+
+    /// Whether the last step's command came from a stuck recovery (turning in place or
+    /// driving for clearance).
+    pub fn recovering(&self) -> bool {
+        matches!(self.last_mode, Some(Mode::EscapeTurn | Mode::EscapeDrive))
     }
 
     /// One control step: remember the scan, pick the command.
@@ -532,11 +541,15 @@ impl Dwa {
             }
             None => sensed.target,
         };
-        if let Some(d) = self.recover(&here, sensed) {
-            return Ok(d);
-        }
-        let escaping = self.recovery.is_some_and(|r| sensed.time_s < r.drive_until);
-        Ok(self.choose(&pose, sensed.velocity, &target, escaping))
+        let decision = match self.recover(&here, sensed) {
+            Some(d) => d,
+            None => {
+                let escaping = self.recovery.is_some_and(|r| sensed.time_s < r.drive_until);
+                self.choose(&pose, sensed.velocity, &target, escaping)
+            }
+        };
+        self.last_mode = Some(decision.mode);
+        Ok(decision)
     }
 
     /// Whether the command `(v, w)`, held for `horizon_s` from `pose`, keeps the disc at least
@@ -768,7 +781,7 @@ impl Dwa {
             }
         }
         match best {
-            Some((_, v, w)) => Decision { v, w, mode: Mode::Scored },
+            Some((_, v, w)) => Decision { v, w, mode: if escaping { Mode::EscapeDrive } else { Mode::Scored } },
             None => {
                 // Nothing admissible: brake as hard as the window allows, turning toward the
                 // target (turning in place cannot bring the disc closer to anything).

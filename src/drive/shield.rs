@@ -34,11 +34,14 @@ pub struct ShieldConfig {
     /// remembered lidar hit, metres (default 0.05). At most `dwa.inflation +
     /// dwa.clearance_range`. Range 0 to 1.
     pub inflation: Real,
+    /// While DWA runs its stuck recovery (`dwa.stuck_window_s` without moving), DWA drives
+    /// (default true).
+    pub recover_stuck: bool,
 }
 
 impl Default for ShieldConfig {
     fn default() -> Self {
-        Self { horizon_s: 1.0, inflation: 0.05 }
+        Self { horizon_s: 1.0, inflation: 0.05, recover_stuck: true }
     }
 }
 
@@ -69,7 +72,7 @@ impl<C: LocalController> Shielded<C> {
         self.overrides
     }
 
-    /// DWA's stuck recoveries so far (they drive only on overridden steps).
+    /// DWA's stuck recoveries so far.
     pub fn escapes(&self) -> usize {
         self.dwa.escapes()
     }
@@ -81,7 +84,10 @@ impl<C: LocalController> LocalController for Shielded<C> {
         let fallback = self.dwa.act(env, known)?;
         let proposed = self.policy.act(env, known)?;
         let (v, w) = env.action_to_command(proposed);
-        if self.dwa.admissible(&env.pose(), v, w, self.cfg.horizon_s, self.cfg.inflation) {
+        // A robot that has not moved for DWA's stuck window is recovered by DWA whatever the
+        // policy proposes (with `recover_stuck`): the policy that stalled it would stall it again.
+        let recover = self.cfg.recover_stuck && self.dwa.recovering();
+        if !recover && self.dwa.admissible(&env.pose(), v, w, self.cfg.horizon_s, self.cfg.inflation) {
             Ok(proposed)
         } else {
             self.overrides += 1;

@@ -122,8 +122,9 @@ pub fn draw_failures(failures: &[FailedRun], path: &Path) -> Result<()> {
                 super::RunOutcome::NoPlan => "no plan".to_string(),
                 o => format!("{} {:.1} m", o.as_str(), r.driven_length),
             };
-            let mut scene =
-                Scene::new(&f.known, format!("{} {} c{} r{}: {end}", f.map, r.method.label(), r.case, r.run));
+            // The file name without its ending keeps the caption within a small panel.
+            let map = Path::new(&f.map).file_stem().map_or(f.map.clone(), |s| s.to_string_lossy().into_owned());
+            let mut scene = Scene::new(&f.known, format!("{map} {} c{} r{}: {end}", r.method.label(), r.case, r.run));
             scene.legend = false;
             scene.start = Some(f.case.start.position());
             scene.goal = Some(f.case.goal);
