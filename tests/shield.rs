@@ -33,7 +33,9 @@ fn open() -> World {
 /// Drives `controller` (shielded when `shield`) from the left to the right of `actual`, the
 /// known map being empty. Returns the drive and the shield's overrides.
 fn drive(actual: &World, shield: bool) -> (WaypointDrive, usize) {
-    let cfg = ExperimentConfig::default();
+    let mut cfg = ExperimentConfig::default();
+    // 10 m at 0.3 m/s takes 34 s; a stuck drive ends at the limit.
+    cfg.drive.time_limit_s = 60.0;
     let mut env = prm_ddpg::experiment::make_env(&cfg, Arc::new(actual.clone())).expect("env");
     let start = Pose::new(1.0, 3.0, 0.0);
     let goal = [Point::new(11.0, 3.0)];

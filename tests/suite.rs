@@ -116,3 +116,42 @@ fn empty_folders_missing_maps_and_non_barn_maps_are_refused_by_name() {
     fails_with(&["eval", "--suite", &fe, "--methods", "prm", "--jobs", "0", "--out", out], &["--jobs 0"]);
     fails_with(&["eval", "--suite", &fe, "--methods", "prm", "--radius", "0", "--out", out], &["--radius 0"]);
 }
+
+#[test]
+fn failed_runs_are_drawn_on_a_contact_sheet_bounded_by_failure_panels() {
+    let maps = tempfile::tempdir().unwrap();
+    small_suite(maps.path());
+    let suite = maps.path().to_str().unwrap();
+    // Pure pursuit avoids nothing: with three unseen obstacles on every route some runs fail.
+    let args = ["--scenarios", "4", "--unseen", "3"];
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let text = suite_run(suite, a.path(), &[&args[..], &["--failure-panels", "2"]].concat());
+    let doc: serde_json::Value = serde_json::from_str(&read(a.path(), "results.json")).unwrap();
+    let failed = doc["maps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|m| m["report"]["records"].as_array().unwrap().iter())
+        .filter(|r| r["outcome"] != "success")
+        .count();
+    assert!(failed > 0, "no failed run to draw: {text}");
+    let sheet = a.path().join("failures.png");
+    assert!(text.contains("failures.png") && sheet.is_file(), "{text}");
+    let png = std::fs::read(&sheet).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    // With room for one panel the sheet is narrower: the bound holds.
+    let width = |p: &[u8]| u32::from_be_bytes([p[16], p[17], p[18], p[19]]);
+    if failed >= 2 {
+        suite_run(suite, b.path(), &[&args[..], &["--failure-panels", "1"]].concat());
+        assert!(width(&std::fs::read(b.path().join("failures.png")).unwrap()) < width(&png));
+    }
+    // No sheet when asked for none, and the tables do not change with it.
+    let c = tempfile::tempdir().unwrap();
+    suite_run(suite, c.path(), &[&args[..], &["--failure-panels", "0"]].concat());
+    assert!(!c.path().join("failures.png").exists());
+    assert_eq!(read(a.path(), "results.json"), read(c.path(), "results.json"));
+    fails_with(
+        &["eval", "--suite", suite, "--methods", "prm", "--failure-panels", "100000"],
+        &["--failure-panels", "at most"],
+    );
+}
