@@ -194,3 +194,52 @@ fn shipped_policy_drives(path: &Path) {
     // noise but not for a broken policy.
     assert!(success >= 0.7 && collision <= 0.1, "{}: success {success}, collision {collision}", path.display());
 }
+
+/// TensorBoard's event file holds the values the CSV logs hold, step for step.
+#[test]
+fn the_tensorboard_event_file_holds_the_csv_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = prm_ddpg::config::ExperimentConfig::default();
+    cfg.agent.batch_size = 16;
+    cfg.agent.buffer_capacity = 1000;
+    cfg.train.n_envs = 2;
+    cfg.train.max_steps = 120;
+    cfg.train.learning_starts = 20;
+    cfg.train.log_interval = 40;
+    cfg.train.eval_interval = 60;
+    cfg.train.eval_scenarios = 2;
+    let out = dir.path().join("run");
+    let opts = prm_ddpg::train::RunOptions { out: out.clone(), ..Default::default() };
+    prm_ddpg::train::train(cfg, std::path::Path::new("inline.toml"), &opts).expect("train");
+    let events: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("events.out.tfevents."))
+        .collect();
+    assert_eq!(events.len(), 1, "{events:?}");
+    let scalars = prm_ddpg::io::tfevents::read_scalars(&events[0]).expect("parses");
+    let tagged = |tag: &str| -> Vec<(u64, f32)> { scalars.iter().filter(|s| s.0 == tag).map(|s| (s.1, s.2)).collect() };
+    let csv = |name: &str, col: usize| -> Vec<(u64, f64)> {
+        std::fs::read_to_string(out.join(name))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| {
+                let cells: Vec<&str> = l.split(',').collect();
+                (cells[0].parse().unwrap(), cells[col].parse().unwrap())
+            })
+            .collect()
+    };
+    for (tag, file, col) in [("eval/success_rate", "eval.csv", 1), ("train/critic_loss", "train.csv", 2)] {
+        let (tb, rows) = (tagged(tag), csv(file, col));
+        assert!(!rows.is_empty(), "{file} has no rows");
+        assert_eq!(tb.len(), rows.len(), "{tag}");
+        for ((s1, v1), (s2, v2)) in tb.iter().zip(&rows) {
+            assert_eq!(s1, s2, "{tag}");
+            assert!((f64::from(*v1) - v2).abs() < 1e-4 * v2.abs().max(1.0), "{tag} at {s1}: {v1} against {v2}");
+        }
+    }
+    // One episode row, one ep_rew_mean event.
+    let episodes = std::fs::read_to_string(out.join("episodes.csv")).unwrap().lines().count() - 1;
+    assert_eq!(tagged("rollout/ep_rew_mean").len(), episodes);
+}

@@ -42,6 +42,9 @@ pub struct TrainConfig {
     pub stop_success_rate: Option<f64>,
     /// Escape exploration for robots that stay in place (`[train.escape]`, off by default).
     pub escape: EscapeConfig,
+    /// Also write TensorBoard event files into the run directory (default true): the scalars
+    /// of `train.csv`, `eval.csv` and `episodes.csv`. The CSVs stay what a resume reads.
+    pub tensorboard: bool,
 }
 
 impl Default for TrainConfig {
@@ -61,6 +64,7 @@ impl Default for TrainConfig {
             stop_mean_reward: None,
             stop_success_rate: None,
             escape: EscapeConfig::default(),
+            tensorboard: true,
         }
     }
 }

@@ -4,12 +4,14 @@
 //!   is refused without being loaded, and TOML parsed with the file named in the error;
 //! - [`write_atomic`]: a crash leaves the old file or the new one;
 //! - [`Bundle`]: the checksummed container of checkpoints and policy files;
-//! - [`crc32`], the checksum both use.
+//! - [`crc32`], the checksum both use;
+//! - [`tfevents`]: TensorBoard event files.
 
 mod atomic;
 mod bundle;
 mod crc;
 mod lock;
+pub mod tfevents;
 
 use std::path::Path;
 
@@ -20,7 +22,7 @@ use crate::error::{Error, Result};
 pub use crate::error::{MAX_QUOTED_CHARS, shorten};
 pub use atomic::{PAUSE_ENV, remove_stale_temp_files, write_atomic};
 pub use bundle::{BUNDLE_VERSION, Bundle, MAX_BUNDLE_BYTES};
-pub use crc::crc32;
+pub use crc::{crc32, crc32c};
 pub use lock::{DirLock, LOCK_FILE};
 
 /// Largest experiment (or other TOML settings) file accepted, bytes (1 MiB; `configs/ddpg.toml`

@@ -1,5 +1,7 @@
 //! The CSV logs of a run: appended row by row, synced before each checkpoint, and cut back to
-//! the checkpoint's step on resume. File names and columns are [`crate::run_dir`]'s.
+//! the checkpoint's step on resume. File names and columns are [`crate::run_dir`]'s. With
+//! `train.tensorboard` the same values also go to a TensorBoard event file per invocation
+//! (tags as Stable-Baselines3 names them: `rollout/ep_rew_mean`, `eval/success_rate`, ...).
 
 use crate::sim::outcome::Outcome;
 use std::io::Write;
@@ -10,6 +12,7 @@ use serde::{Deserialize, Serialize};
 use crate::env::EpisodeSummary;
 use crate::error::{Error, Result};
 use crate::experiment::EvalPoint;
+use crate::io::tfevents::EventWriter;
 use crate::io::write_atomic;
 use crate::run_dir::{EPISODES_LOG, EVAL_LOG, LOGS, LogFile, TRAIN_LOG};
 
@@ -40,6 +43,13 @@ pub(super) struct Logs {
     pub(super) episodes: (PathBuf, std::io::BufWriter<std::fs::File>),
     pub(super) train: (PathBuf, std::io::BufWriter<std::fs::File>),
     pub(super) eval: (PathBuf, std::io::BufWriter<std::fs::File>),
+    /// The TensorBoard event file of this invocation, with `train.tensorboard`.
+    tensorboard: Option<EventWriter>,
+}
+
+/// Seconds since 1970, TensorBoard's wall time (not part of any result).
+fn wall_time() -> f64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
 }
 
 fn append(path: PathBuf) -> Result<(PathBuf, std::io::BufWriter<std::fs::File>)> {
@@ -56,12 +66,24 @@ fn write_row(log: &mut (PathBuf, std::io::BufWriter<std::fs::File>), row: std::f
 }
 
 impl Logs {
-    pub(super) fn open(dir: &Path) -> Result<Self> {
+    pub(super) fn open(dir: &Path, tensorboard: bool) -> Result<Self> {
         Ok(Self {
             episodes: append(dir.join(EPISODES_LOG.name))?,
             train: append(dir.join(TRAIN_LOG.name))?,
             eval: append(dir.join(EVAL_LOG.name))?,
+            tensorboard: if tensorboard { Some(EventWriter::create(dir, wall_time())?) } else { None },
         })
+    }
+
+    /// Writes `values` at `step` to the event file, when there is one.
+    fn scalars(&mut self, step: u64, values: &[(&str, f64)]) -> Result<()> {
+        if let Some(tb) = &mut self.tensorboard {
+            let t = wall_time();
+            for (tag, v) in values {
+                tb.scalar(tag, step, *v as f32, t)?;
+            }
+        }
+        Ok(())
     }
 
     pub(super) fn episode(
@@ -80,6 +102,10 @@ impl Logs {
                 episode_outcome(ep.outcome),
                 ep.map
             ),
+        )?;
+        self.scalars(
+            step,
+            &[("rollout/ep_rew", ep.reward), ("rollout/ep_rew_mean", mean), ("rollout/ep_len", ep.length as f64)],
         )
     }
 
@@ -89,13 +115,32 @@ impl Logs {
         write_row(
             &mut self.train,
             format_args!("{step},{updates},{:.6},{actor},{:.6},{noise_std:.6},{rate:.1}", i.critic / n, i.q / n),
-        )
+        )?;
+        let mut values = vec![("train/critic_loss", i.critic / n), ("train/mean_q", i.q / n)];
+        if i.actor_n > 0 {
+            values.push(("train/actor_loss", i.actor / i.actor_n as f64));
+        }
+        values.extend([
+            ("train/noise_std", noise_std),
+            ("time/steps_per_sec", rate),
+            ("train/updates", updates as f64),
+        ]);
+        self.scalars(step, &values)
     }
 
     pub(super) fn eval(&mut self, e: &EvalPoint) -> Result<()> {
         write_row(
             &mut self.eval,
             format_args!("{},{:.4},{:.4},{:.4},{:.4}", e.step, e.success, e.collision, e.timeout, e.mean_reward),
+        )?;
+        self.scalars(
+            e.step,
+            &[
+                ("eval/success_rate", e.success),
+                ("eval/collision_rate", e.collision),
+                ("eval/timeout_rate", e.timeout),
+                ("eval/mean_reward", e.mean_reward),
+            ],
         )
     }
 
@@ -106,6 +151,9 @@ impl Logs {
         for log in [&mut self.episodes, &mut self.train, &mut self.eval] {
             log.1.flush().map_err(|e| Error::io(&log.0, "cannot write log", e))?;
             log.1.get_ref().sync_data().map_err(|e| Error::io(&log.0, "cannot sync log", e))?;
+        }
+        if let Some(tb) = &mut self.tensorboard {
+            tb.flush()?;
         }
         Ok(())
     }

@@ -84,8 +84,14 @@ fn adjusted_keys(saved: &toml::Value, now: &toml::Value) -> Vec<String> {
 /// resume may change: the stopping criteria, and the map paths (a run directory moved with its
 /// maps resolves them elsewhere; the maps' fingerprints check that they are the same maps).
 fn first_difference(a: &toml::Value, b: &toml::Value, prefix: &str) -> Option<String> {
-    const RESUMABLE: [&str; 5] =
-        ["train.max_steps", "train.max_episodes", "train.stop_mean_reward", "train.stop_success_rate", "map.train"];
+    const RESUMABLE: [&str; 6] = [
+        "train.max_steps",
+        "train.max_episodes",
+        "train.stop_mean_reward",
+        "train.stop_success_rate",
+        "train.tensorboard",
+        "map.train",
+    ];
     if RESUMABLE.contains(&prefix) || ADJUSTABLE_ON_RESUME.contains(&prefix) {
         return None;
     }
