@@ -10,7 +10,7 @@
 //! | layer | modules |
 //! |---|---|
 //! | command line | [`cli`] |
-//! | the jobs | [`train`], [`eval`], [`sweep`] |
+//! | the jobs | [`train`], [`eval`], [`sweep`], [`export`] |
 //! | what both jobs share | [`experiment`] |
 //! | the experiment file | [`config`] |
 //! | controllers, learning, the RL environment, generated worlds | [`drive`], [`rl`], [`env`], [`worldgen`] |
@@ -25,6 +25,7 @@ pub mod env;
 pub mod error;
 pub mod eval;
 pub mod experiment;
+pub mod export;
 pub mod io;
 pub mod planning;
 pub mod plot;

@@ -14,7 +14,7 @@ const LAYERS: [&[&str]; 8] = [
     &["env", "rl", "drive", "worldgen"],
     &["config"],
     &["experiment"],
-    &["train", "eval", "sweep"],
+    &["train", "eval", "sweep", "export"],
     &["cli"],
 ];
 

@@ -18,6 +18,7 @@ macro_rules! say {
 pub(crate) use say;
 
 pub mod eval;
+pub mod export;
 pub mod map;
 pub mod plan;
 pub mod plot;
@@ -71,6 +72,9 @@ pub enum Command {
     /// Train a grid of settings times seeds (here, or emitted for Slurm / GNU parallel) and
     /// report over seeds (`sweep report DIR`).
     Sweep(sweep::SweepArgs),
+    /// Write a trained actor as ONNX or safetensors, with a JSON card of its observation and
+    /// action (for a robot).
+    Export(export::ExportArgs),
 }
 
 /// Runs a parsed command line.
@@ -82,6 +86,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Eval(args) => eval::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Sweep(args) => sweep::run(args),
+        Command::Export(args) => export::run(args),
     }
 }
 

@@ -6,8 +6,10 @@
 //! bytes, masked CRC-32C of the bytes), each holding an `Event` protocol buffer: `wall_time`
 //! (field 1, double), `step` (2, int64), `file_version` (3, string; the first record says
 //! `brain.Event:2`) or `summary` (5), a `Summary` of `Value`s with `tag` (1, string) and
-//! `simple_value` (2, float). [`read_scalars`] reads back exactly what [`EventWriter`] writes,
-//! checking every checksum.
+//! `simple_value` (2, float); after the version, a `session_log` (6) of status START (1) at the
+//! step the invocation starts from, which tells TensorBoard to drop events of earlier files at
+//! or past that step (what a resumed run logged after its checkpoint and will log again).
+//! [`read_scalars`] reads back exactly what [`EventWriter`] writes, checking every checksum.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -71,8 +73,9 @@ pub struct EventWriter {
 
 impl EventWriter {
     /// A new event file in `dir` named after `wall_time` (seconds since 1970) and this process,
-    /// as TensorBoard names them, so every invocation of a resumed run adds its own file.
-    pub fn create(dir: &Path, wall_time: f64) -> Result<Self> {
+    /// as TensorBoard names them, so every invocation of a resumed run adds its own file,
+    /// starting at `start_step`.
+    pub fn create(dir: &Path, wall_time: f64, start_step: u64) -> Result<Self> {
         let name = format!("events.out.tfevents.{:010}.prm-ddpg.{}", wall_time as u64, std::process::id());
         let path = dir.join(name);
         let file = std::fs::OpenOptions::new()
@@ -82,6 +85,9 @@ impl EventWriter {
             .map_err(|e| Error::io(&path, "cannot create the TensorBoard event file", e))?;
         let mut w = Self { path, out: std::io::BufWriter::new(file) };
         w.record(&event(wall_time, 0, (3, FILE_VERSION.as_bytes())))?;
+        let mut start = Vec::new();
+        start.extend_from_slice(&[1 << 3, 1]); // SessionLog.status = START
+        w.record(&event(wall_time, start_step, (6, &start)))?;
         Ok(w)
     }
 
@@ -211,7 +217,7 @@ mod tests {
     #[test]
     fn scalars_read_back_as_written_and_damage_is_refused() {
         let dir = tempfile::tempdir().unwrap();
-        let mut w = EventWriter::create(dir.path(), 1_700_000_000.5).unwrap();
+        let mut w = EventWriter::create(dir.path(), 1_700_000_000.5, 0).unwrap();
         w.scalar("eval/success_rate", 5000, 0.75, 1_700_000_001.0).unwrap();
         w.scalar("train/critic_loss", 1 << 40, -2.5e-3, 1_700_000_002.0).unwrap();
         w.flush().unwrap();

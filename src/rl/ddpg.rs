@@ -75,6 +75,11 @@ fn adam(cfg: &AgentConfig) -> ModuleOptimizer {
 
 /// Copies a tensor back to the host.
 pub(crate) fn host<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
+    host_values(t)
+}
+
+/// A tensor's values on the host, row-major (for export and tests).
+pub fn host_values<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
     t.into_data().try_to_vec::<f32>().map_err(|e| Error::Numerical(format!("reading a tensor back failed: {e:?}")))
 }
 

@@ -19,7 +19,7 @@ pub mod noise;
 pub mod replay;
 
 pub use config::{AgentConfig, BackendKind, InitKind, NoiseConfig, NoiseKind};
-pub use ddpg::{Agent, UpdateStats, devices, soft_update};
+pub use ddpg::{Agent, UpdateStats, devices, host_values, soft_update};
 pub use networks::{ACTION_DIM, Actor, Critic, NetworkShape};
 pub use noise::{ActionNoise, NoiseState};
 pub use replay::{Batch, ReplayBuffer, Transition};

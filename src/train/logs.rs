@@ -66,12 +66,12 @@ fn write_row(log: &mut (PathBuf, std::io::BufWriter<std::fs::File>), row: std::f
 }
 
 impl Logs {
-    pub(super) fn open(dir: &Path, tensorboard: bool) -> Result<Self> {
+    pub(super) fn open(dir: &Path, tensorboard: bool, start_step: u64) -> Result<Self> {
         Ok(Self {
             episodes: append(dir.join(EPISODES_LOG.name))?,
             train: append(dir.join(TRAIN_LOG.name))?,
             eval: append(dir.join(EVAL_LOG.name))?,
-            tensorboard: if tensorboard { Some(EventWriter::create(dir, wall_time())?) } else { None },
+            tensorboard: if tensorboard { Some(EventWriter::create(dir, wall_time(), start_step)?) } else { None },
         })
     }
 
