@@ -66,6 +66,8 @@ fn write_row(log: &mut (PathBuf, std::io::BufWriter<std::fs::File>), row: std::f
 }
 
 impl Logs {
+    /// Opens the logs of `dir`; the event file (with `tensorboard`) starts at `start_step`, the
+    /// first step this invocation logs (TensorBoard drops earlier files' events from there on).
     pub(super) fn open(dir: &Path, tensorboard: bool, start_step: u64) -> Result<Self> {
         Ok(Self {
             episodes: append(dir.join(EPISODES_LOG.name))?,

@@ -159,7 +159,7 @@ impl Trainer {
         let n = tc.n_envs;
         let d = self.envs.obs_dim();
         let bar = progress_bar(quiet, tc.max_steps, self.state.steps);
-        let mut logs = Logs::open(&self.out, tc.tensorboard, self.state.steps)?;
+        let mut logs = Logs::open(&self.out, tc.tensorboard, self.state.steps + 1)?;
         let mut obs = vec![0.0f32; n * d];
         let mut actions = vec![0.0f32; n * ACTION_DIM];
         let mut noise_buf = [0.0f32; ACTION_DIM];
