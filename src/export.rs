@@ -17,6 +17,7 @@ use serde::Serialize;
 use crate::config::ExperimentConfig;
 use crate::error::{Error, Result};
 use crate::experiment::{load_policy, resolve_policy};
+use crate::io::protobuf::{bytes_field as pb_bytes, int_field as pb_int};
 use crate::io::write_atomic;
 use crate::rl::Agent;
 use crate::sim::lidar::Lidar;
@@ -148,25 +149,6 @@ pub fn policy_card(cfg: &ExperimentConfig, format: Format) -> PolicyCard {
             "[1]: a2 in [-1, 1]: turn rate w = a2 * w_max (positive: left, counter-clockwise)".to_string(),
         ],
     }
-}
-
-fn pb_varint(mut v: u64, out: &mut Vec<u8>) {
-    while v >= 0x80 {
-        out.push((v as u8) | 0x80);
-        v >>= 7;
-    }
-    out.push(v as u8);
-}
-
-fn pb_bytes(field: u32, bytes: &[u8], out: &mut Vec<u8>) {
-    pb_varint(u64::from(field << 3 | 2), out);
-    pb_varint(bytes.len() as u64, out);
-    out.extend_from_slice(bytes);
-}
-
-fn pb_int(field: u32, v: u64, out: &mut Vec<u8>) {
-    pb_varint(u64::from(field << 3), out);
-    pb_varint(v, out);
 }
 
 /// ONNX TensorProto of float data.

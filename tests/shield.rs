@@ -91,3 +91,39 @@ fn a_shield_reaching_past_dwa_is_refused_by_key() {
     cfg.shield.inflation = 2.0;
     assert!(cfg.validate().unwrap_err().to_string().contains("shield.inflation"));
 }
+
+/// `eval --methods prm-ddpg-shield` through the binary: the records count DWA's steps, and
+/// with obstacles the map lacks the shield acts and nothing is hit.
+#[test]
+fn eval_runs_the_shielded_policy_and_counts_its_overrides() {
+    let out = tempfile::tempdir().unwrap();
+    let policy = concat!(env!("CARGO_MANIFEST_DIR"), "/checkpoints/ddpg-fe");
+    let args = [
+        "eval",
+        "--checkpoint",
+        policy,
+        "--map",
+        "fe",
+        "--scenarios",
+        "6",
+        "--seed",
+        "3",
+        "--unseen",
+        "3",
+        "--methods",
+        "prm-ddpg-shield",
+        "--no-figures",
+        "--out",
+        out.path().to_str().unwrap(),
+    ];
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_prm-ddpg")).args(args).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("PRM-DDPG+shield"));
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.path().join("results.json")).unwrap()).unwrap();
+    let records = doc["records"].as_array().unwrap();
+    assert_eq!(records.len(), 6);
+    assert!(records.iter().all(|r| r["outcome"] != "collision"), "{records:?}");
+    let overrides: u64 = records.iter().map(|r| r["overrides"].as_u64().expect("overrides counted")).sum();
+    assert!(overrides > 0);
+}

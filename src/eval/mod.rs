@@ -24,7 +24,7 @@ use std::sync::Arc;
 use rand::Rng;
 
 use crate::config::ExperimentConfig;
-use crate::drive::{Dwa, PolicyController, Replanner, Shielded, drive_waypoints_replanning, pursue};
+use crate::drive::{Dwa, LocalController, PolicyController, Replanner, Shielded, drive_waypoints_replanning, pursue};
 use crate::env::ScenarioConfig;
 use crate::error::{Error, Result};
 use crate::experiment::make_env;
@@ -458,35 +458,21 @@ impl Evaluator {
                 let mut replan = self.replanner(replan_seed);
                 let replanner = (method != Method::Ddpg && nav.replan)
                     .then(|| Replanner { plan: &mut replan, start_clearance: self.planning_radius() });
-                let wd = if method == Method::PrmDdpgShield {
+                // The policy drives, alone or behind DWA's collision check.
+                let (mut plain, mut shielded) = (None, None);
+                let controller: &mut dyn LocalController = if method == Method::PrmDdpgShield {
                     let dwa = Dwa::new(&self.cfg.dwa, &self.robot, &self.cfg.lidar);
-                    let mut shielded = Shielded::new(policy, dwa, &self.cfg.shield);
-                    let wd = drive_waypoints_replanning(
-                        &mut env,
-                        known,
-                        &waypoints,
-                        case.start,
-                        nav,
-                        limits,
-                        &mut shielded,
-                        replanner,
-                    )?;
-                    record.overrides = Some(shielded.overrides());
-                    record.escapes = Some(shielded.escapes());
-                    wd
+                    shielded.insert(Shielded::new(policy, dwa, &self.cfg.shield))
                 } else {
-                    let mut policy = policy;
-                    drive_waypoints_replanning(
-                        &mut env,
-                        known,
-                        &waypoints,
-                        case.start,
-                        nav,
-                        limits,
-                        &mut policy,
-                        replanner,
-                    )?
+                    plain.insert(policy)
                 };
+                let wd = drive_waypoints_replanning(
+                    &mut env, known, &waypoints, case.start, nav, limits, controller, replanner,
+                )?;
+                if let Some(s) = &shielded {
+                    record.overrides = Some(s.overrides());
+                    record.escapes = Some(s.escapes());
+                }
                 if method != Method::Ddpg {
                     record.switches = Some(wd.switches.len());
                     record.replans = nav.replan.then_some(wd.replans);

@@ -11,6 +11,7 @@ mod atomic;
 mod bundle;
 mod crc;
 mod lock;
+pub mod protobuf;
 pub mod tfevents;
 
 use std::path::Path;

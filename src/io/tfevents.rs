@@ -15,6 +15,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use super::crc::crc32c;
+use super::protobuf::{bytes_field as length_delimited, varint};
 use crate::error::{Error, Result};
 
 /// The version string of the first record, as TensorBoard expects it.
@@ -27,20 +28,6 @@ const MAX_FILE_BYTES: u64 = 1 << 30;
 /// TFRecord's masking of a CRC, so a CRC of data holding CRCs stays well mixed.
 fn masked(crc: u32) -> u32 {
     crc.rotate_right(15).wrapping_add(0xa282_ead8)
-}
-
-fn varint(mut v: u64, out: &mut Vec<u8>) {
-    while v >= 0x80 {
-        out.push((v as u8) | 0x80);
-        v >>= 7;
-    }
-    out.push(v as u8);
-}
-
-fn length_delimited(field: u32, bytes: &[u8], out: &mut Vec<u8>) {
-    varint(u64::from(field << 3 | 2), out);
-    varint(bytes.len() as u64, out);
-    out.extend_from_slice(bytes);
 }
 
 /// One `Event` with its wall time and step and, as `body`, either a file version or a summary.
