@@ -54,6 +54,15 @@ fn a_sweep_runs_its_grid_resumes_reports_and_emits() {
     // Again: every run is skipped, none trained twice.
     let again = succeeds(&args);
     assert_eq!(again.matches("skipped").count(), 4, "{again}");
+    // A run interrupted after its checkpoint (no result yet) is resumed, not started over.
+    let cut = out.join("agent.batch_size-32").join("seed-2");
+    let checkpoint = std::fs::read(cut.join("checkpoint.bin")).unwrap();
+    std::fs::remove_file(cut.join("result.json")).unwrap();
+    let resumed = succeeds(&args);
+    assert_eq!(resumed.matches("skipped").count(), 3, "{resumed}");
+    assert!(cut.join("result.json").is_file());
+    assert_eq!(std::fs::read(cut.join("checkpoint.bin")).unwrap(), checkpoint, "a resume at the end changes nothing");
+    // (A fresh `train --out` there would have refused the directory and failed the sweep.)
     // A third seed: the Slurm array lists only the runs left.
     let emit = succeeds(&[
         "sweep",
