@@ -10,8 +10,9 @@
 //!
 //! What it senses is exactly what the policy and `prm-dwa` sense (DWA's lidar settings, by
 //! default the policy's own beams), so `prm-ddpg-shield` compares like for like with both.
-//! DWA runs every step, also while the policy drives, so its memory and stuck detection see
-//! the whole drive.
+//! DWA runs at every step the controller is asked, also while the policy drives, so its memory
+//! and stuck detection follow the drive (not on the steps the follower turns the robot in place
+//! toward a waypoint behind it, which ask no controller).
 
 use serde::{Deserialize, Serialize};
 
