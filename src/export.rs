@@ -44,15 +44,6 @@ pub struct Layer {
     pub d_out: usize,
 }
 
-impl Layer {
-    /// `x W^T + b` for one input row.
-    pub fn forward(&self, x: &[f32]) -> Vec<f32> {
-        (0..self.d_out)
-            .map(|o| self.bias[o] + (0..self.d_in).map(|i| self.weight[o * self.d_in + i] * x[i]).sum::<f32>())
-            .collect()
-    }
-}
-
 /// The actor's three layers, first to last (ReLU after the first two, tanh after the last).
 pub fn actor_layers(agent: &Agent) -> Result<Vec<Layer>> {
     let actor = agent.actor();
@@ -71,17 +62,6 @@ pub fn actor_layers(agent: &Agent) -> Result<Vec<Layer>> {
             Ok(Layer { weight, bias, d_in, d_out })
         })
         .collect()
-}
-
-/// The actor on the host from its exported layers: what any runtime must reproduce.
-pub fn forward(layers: &[Layer], obs: &[f32]) -> Vec<f32> {
-    let mut x = obs.to_vec();
-    for (k, l) in layers.iter().enumerate() {
-        x = l.forward(&x);
-        let last = k + 1 == layers.len();
-        x.iter_mut().for_each(|v| *v = if last { v.tanh() } else { v.max(0.0) });
-    }
-    x
 }
 
 /// How to build the observation and read the action, for a robot.
@@ -276,6 +256,13 @@ pub fn safetensors_bytes(layers: &[Layer], metadata: &BTreeMap<String, String>) 
 /// policy file) as `format` to `out`, with the card beside it (`out` with `.json`). Returns
 /// the files written.
 pub fn export(checkpoint: &Path, format: Format, out: &Path) -> Result<Vec<PathBuf>> {
+    let card_path = out.with_extension("json");
+    if card_path == out {
+        return Err(Error::Usage(format!(
+            "--out {}: the policy card goes beside the model as .json: name the model .onnx or .safetensors",
+            out.display()
+        )));
+    }
     let file = resolve_policy(checkpoint)?;
     let (agent, cfg) = load_policy(&file)?;
     let layers = actor_layers(&agent)?;
@@ -290,13 +277,6 @@ pub fn export(checkpoint: &Path, format: Format, out: &Path) -> Result<Vec<PathB
     };
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, "cannot create directory", e))?;
-    }
-    let card_path = out.with_extension("json");
-    if card_path == out {
-        return Err(Error::Usage(format!(
-            "--out {}: the policy card goes beside the model as .json: name the model .onnx or .safetensors",
-            out.display()
-        )));
     }
     write_atomic(out, &bytes)?;
     write_atomic(&card_path, card_json.as_bytes())?;

@@ -558,16 +558,26 @@ impl Dwa {
     /// policy's shield ([`crate::drive::shield`]) asks; `horizon_s` and `inflation` must stay
     /// within this controller's reach (`horizon_s` and `inflation + clearance_range`).
     pub fn admissible(&self, pose: &Pose, v: Real, w: Real, horizon_s: Real, inflation: Real) -> bool {
-        let radius = self.robot.radius();
-        let here = pose.position();
-        let now_d2 = self.local.iter().map(|p| (p - here).norm_squared()).fold(Real::INFINITY, Real::min);
-        let limit = (radius + inflation).min(now_d2.sqrt() - NO_CLOSER_SLACK).max(radius + CONTACT_TOLERANCE);
-        let limit2 = limit * limit;
-        let steps = (horizon_s / self.cfg.sim_step_s).round().max(1.0) as usize;
-        (1..=steps).all(|k| {
+        let limit2 = self.keep_away2(&pose.position(), inflation);
+        (1..=self.sim_steps(horizon_s)).all(|k| {
             let p = integrate(*pose, v, w, k as Real * self.cfg.sim_step_s).position();
             self.local.iter().all(|q| (q - p).norm_squared() >= limit2)
         })
+    }
+
+    /// Simulation steps of a trajectory held for `horizon_s` (at least one).
+    fn sim_steps(&self, horizon_s: Real) -> usize {
+        (horizon_s / self.cfg.sim_step_s).round().max(1.0) as usize
+    }
+
+    /// The squared distance every pose of a trajectory from `here` must keep from each gathered
+    /// point: the disc plus `inflation`, or, for a robot already closer than that, no closer
+    /// than now (it may keep its distance), and never less than the disc itself.
+    fn keep_away2(&self, here: &Point, inflation: Real) -> Real {
+        let radius = self.robot.radius();
+        let now_d2 = self.local.iter().map(|p| (p - here).norm_squared()).fold(Real::INFINITY, Real::min);
+        let limit = (radius + inflation).min(now_d2.sqrt() - NO_CLOSER_SLACK).max(radius + CONTACT_TOLERANCE);
+        limit * limit
     }
 
     /// How far from the robot a point can matter this step: the farthest a trajectory
@@ -693,12 +703,9 @@ impl Dwa {
         let (dv, dw) = (cfg.acc_v * rc.dt, cfg.acc_w * rc.dt);
         let (v_lo, v_hi) = ((v0 - dv).max(0.0), (v0 + dv).min(rc.v_max));
         let (w_lo, w_hi) = ((w0 - dw).max(-rc.w_max), (w0 + dw).min(rc.w_max));
-        let steps = (cfg.horizon_s / cfg.sim_step_s).round().max(1.0) as usize;
+        let steps = self.sim_steps(cfg.horizon_s);
         let radius = rc.radius;
-        // Closest point now: a robot already inside the inflation may keep its distance.
-        let now_d2 = self.local.iter().map(|p| (p - here).norm_squared()).fold(Real::INFINITY, Real::min);
-        let limit = (radius + cfg.inflation).min(now_d2.sqrt() - NO_CLOSER_SLACK).max(radius + CONTACT_TOLERANCE);
-        let limit2 = limit * limit;
+        let limit2 = self.keep_away2(&here, cfg.inflation);
         let far2 = (radius + cfg.inflation + cfg.clearance_range).powi(2);
         let scale = (rc.v_max * cfg.horizon_s).max(CONTACT_TOLERANCE);
         let field = GoalField::new(&here, target, &self.wide, radius + cfg.inflation);

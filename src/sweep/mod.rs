@@ -301,14 +301,9 @@ pub fn selected(manifest: &Manifest) -> Result<Vec<SweepRun>> {
 /// its checkpoint is there.
 pub fn train_args(manifest: &Manifest, run: &SweepRun, dir: &Path) -> Vec<String> {
     let d = run.dir(dir);
-    let mut args = vec!["train".to_string()];
-    if run_state(run, dir) == RunState::Interrupted {
-        args.extend(["--resume".to_string(), d.display().to_string()]);
-        args.extend(["--config".to_string(), manifest.base_config.display().to_string()]);
-    } else {
-        args.extend(["--config".to_string(), manifest.base_config.display().to_string()]);
-        args.extend(["--out".to_string(), d.display().to_string()]);
-    }
+    let into = if run_state(run, dir) == RunState::Interrupted { "--resume" } else { "--out" };
+    let mut args = vec!["train".to_string(), "--config".to_string(), manifest.base_config.display().to_string()];
+    args.extend([into.to_string(), d.display().to_string()]);
     for o in &run.overrides {
         args.extend(["--set".to_string(), o.clone()]);
     }

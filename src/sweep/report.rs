@@ -90,10 +90,10 @@ pub struct SweepReport {
     pub settings: Vec<SettingReport>,
 }
 
-/// Measures every finished run of the sweep in `dir` on scenarios drawn from `scenario_seed`.
+/// Measures every finished run of the sweep in `dir` (its `manifest`) on scenarios drawn from
+/// `scenario_seed`.
 /// Unfinished runs are listed as missing, not guessed.
-pub fn build(dir: &Path, scenario_seed: u64) -> Result<SweepReport> {
-    let manifest = read_manifest(dir)?;
+pub fn build(dir: &Path, manifest: &Manifest, scenario_seed: u64) -> Result<SweepReport> {
     let mut settings: Vec<SettingReport> = Vec::new();
     for run in &manifest.runs {
         let at = match settings.iter().position(|s| s.setting == run.setting) {
@@ -138,7 +138,9 @@ fn score(run: &SweepRun, dir: &Path, scenario_seed: u64) -> Result<RunScore> {
     let (agent, mut cfg) = load_policy(&d.join(BEST_FILE))?;
     // The run's own config names its maps relative to itself.
     let config_path = d.join(CONFIG_FILE);
-    let train = load_train_worlds(&cfg, &config_path)?;
+    // The training worlds only where they are the validation worlds: a run with worlds of its
+    // own to validate on need not generate hundreds of training worlds to be scored.
+    let train = if cfg.map.has_validation() { Vec::new() } else { load_train_worlds(&cfg, &config_path)? };
     let worlds = load_validation_worlds(&cfg, &config_path, &train)?;
     cfg.seed = scenario_seed;
     let cases = eval_scenarios(&cfg, &worlds)?;
@@ -257,7 +259,7 @@ fn curves(dir: &Path, manifest: &Manifest, report: &SweepReport) -> Result<Vec<C
 /// `report.json` and `curves.png` there. Returns the report and the files.
 pub fn write(dir: &Path, scenario_seed: u64) -> Result<(SweepReport, Vec<PathBuf>)> {
     let manifest = read_manifest(dir)?;
-    let report = build(dir, scenario_seed)?;
+    let report = build(dir, &manifest, scenario_seed)?;
     let json = serde_json::to_string_pretty(&report).map_err(|e| Error::internal(format!("cannot write JSON: {e}")))?;
     let mut written = Vec::new();
     for (name, text) in [("report.md", report.markdown()), ("report.csv", report.csv()), ("report.json", json + "\n")] {
