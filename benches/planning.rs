@@ -1,4 +1,5 @@
-//! Planner speed on the paper's maps: PRM build and query, RRT, grid A*, the reference.
+//! Planner speed on the paper's maps: PRM build and query, RRT, grid A*, GA and ACO on one
+//! grid, the reference.
 //!
 //! Sampling planners draw from one RNG that advances across iterations, so each iteration is a
 //! different roadmap or tree and the median is over seeds, the way sampling planners are
@@ -10,7 +11,8 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use prm_ddpg::planning::{
-    AstarConfig, GridAstar, Prm, PrmConfig, ReferenceConfig, RrtConfig, reference_path, reference_path_outlines, rrt,
+    Aco, AcoConfig, AstarConfig, Ga, GaConfig, GridAstar, Prm, PrmConfig, ReferenceConfig, RrtConfig, reference_path,
+    reference_path_outlines, rrt,
 };
 use prm_ddpg::sim::maps::load_map;
 use rand::SeedableRng;
@@ -67,6 +69,16 @@ fn bench_planning(c: &mut Criterion) {
     });
     let astar = GridAstar::new(world, RADIUS, &astar_config).expect("grid");
     c.bench_function("astar_query_fe_0.05", |b| b.iter(|| black_box(astar.plan(&start, &goal).status)));
+    // GA and ACO query FE on their default grid (0.1 m); A* on the same grid beside them. Each
+    // iteration draws from the advancing RNG: the median is over seeds.
+    let coarse = AstarConfig { resolution: GaConfig::default().resolution, ..AstarConfig::default() };
+    let astar_coarse = GridAstar::new(world, RADIUS, &coarse).expect("grid");
+    c.bench_function("astar_query_fe_0.1", |b| b.iter(|| black_box(astar_coarse.plan(&start, &goal).status)));
+    let ga = Ga::new(world, RADIUS, &GaConfig::default()).expect("grid");
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    c.bench_function("ga_query_fe_0.1", |b| b.iter(|| black_box(ga.plan(&start, &goal, &mut rng).status)));
+    let aco = Aco::new(world, RADIUS, &AcoConfig::default()).expect("grid");
+    c.bench_function("aco_query_fe_0.1", |b| b.iter(|| black_box(aco.plan(&start, &goal, &mut rng).status)));
     let reference_config = ReferenceConfig::default();
     c.bench_function("reference_fe", |b| {
         b.iter(|| black_box(reference_path(world, RADIUS, &start, &goal, &reference_config).expect("ref").status))

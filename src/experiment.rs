@@ -11,7 +11,7 @@ use crate::config::{ExperimentConfig, GenerateSpec, resolve_relative};
 use crate::env::{NavEnv, Scenario, outcome_rates, rollout_envs, rollout_scenarios, unseen};
 use crate::error::{Error, Result};
 use crate::io::{Bundle, crc32};
-use crate::rl::ddpg::Agent;
+use crate::rl::Learner;
 use crate::rng;
 use crate::run_dir::POLICY_FILES;
 use crate::sim::lidar::Lidar;
@@ -90,7 +90,7 @@ pub fn make_env(cfg: &ExperimentConfig, world: Arc<World>) -> Result<NavEnv> {
 
 /// Runs the agent deterministically (no noise) on `cases`.
 pub fn evaluate(
-    agent: &Agent,
+    agent: &Learner,
     cfg: &ExperimentConfig,
     worlds: &[Arc<World>],
     cases: &[EvalCase],
@@ -218,7 +218,7 @@ pub fn config_to_toml(cfg: &ExperimentConfig) -> Result<String> {
 }
 
 /// Writes a policy file: the agent's parts, the config and the evaluation that chose it.
-pub fn write_policy(agent: &Agent, cfg: &ExperimentConfig, eval: &EvalPoint, path: &Path) -> Result<()> {
+pub fn write_policy(agent: &Learner, cfg: &ExperimentConfig, eval: &EvalPoint, path: &Path) -> Result<()> {
     let mut bundle = Bundle::new();
     agent.save_parts(&mut bundle)?;
     bundle.insert("train.config", config_to_toml(cfg)?.into_bytes());
@@ -245,13 +245,13 @@ pub fn config_from_bundle(bundle: &Bundle, path: &Path) -> Result<ExperimentConf
 }
 
 /// Loads the agent and its config from a policy or checkpoint file.
-pub fn load_policy(path: &Path) -> Result<(Agent, ExperimentConfig)> {
+pub fn load_policy(path: &Path) -> Result<(Learner, ExperimentConfig)> {
     load_policy_at(path).map(|(agent, cfg, _)| (agent, cfg))
 }
 
 /// [`load_policy`], with the training step the policy was saved at when the file says (a
 /// policy file's evaluation, a checkpoint's trainer state), so a user sees which policy ran.
-pub fn load_policy_at(path: &Path) -> Result<(Agent, ExperimentConfig, Option<u64>)> {
+pub fn load_policy_at(path: &Path) -> Result<(Learner, ExperimentConfig, Option<u64>)> {
     let bundle = Bundle::read(path)?;
     let step = match (bundle.get("policy.eval"), bundle.get("train.state")) {
         (Some(e), _) => crate::io::json_u64(e, "step"),
@@ -262,9 +262,9 @@ pub fn load_policy_at(path: &Path) -> Result<(Agent, ExperimentConfig, Option<u6
     Ok((agent, cfg, step))
 }
 
-fn load_from_bundle(bundle: &Bundle, path: &Path) -> Result<(Agent, ExperimentConfig)> {
+fn load_from_bundle(bundle: &Bundle, path: &Path) -> Result<(Learner, ExperimentConfig)> {
     let cfg = config_from_bundle(bundle, path)?;
-    let agent = Agent::load_parts(crate::env::obs_dim(cfg.lidar.beams), &cfg.agent, bundle, path)?;
+    let agent = Learner::load_parts(crate::env::obs_dim(cfg.lidar.beams), &cfg.agent, bundle, path)?;
     Ok((agent, cfg))
 }
 

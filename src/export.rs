@@ -264,8 +264,14 @@ pub fn export(checkpoint: &Path, format: Format, out: &Path) -> Result<Vec<PathB
         )));
     }
     let file = resolve_policy(checkpoint)?;
-    let (agent, cfg) = load_policy(&file)?;
-    let layers = actor_layers(&agent)?;
+    let (learner, cfg) = load_policy(&file)?;
+    let Some(agent) = learner.as_ddpg() else {
+        return Err(Error::Usage(format!(
+            "{}: holds a DQN-family policy; export writes DDPG actors (a network from observation to (v, w)) and              does not write Q-networks yet",
+            file.display()
+        )));
+    };
+    let layers = actor_layers(agent)?;
     let card = policy_card(&cfg, format);
     let card_json = serde_json::to_string_pretty(&card).map_err(|e| Error::internal(e.to_string()))? + "\n";
     let mut metadata = BTreeMap::new();

@@ -308,7 +308,7 @@ fn bad_queries_get_their_status_promptly() {
     // A walled-in goal: exhaustive planners prove it, sampling planners run out of budget.
     let w = walled_in();
     for (kind, st) in statuses(&w, &Point::new(1.0, 1.0), &Point::new(8.0, 8.0)) {
-        let want = if kind.is_random() { PlanStatus::BudgetExhausted } else { PlanStatus::NoPath };
+        let want = if kind.proves_no_path() { PlanStatus::NoPath } else { PlanStatus::BudgetExhausted };
         assert_eq!(st, want, "{kind}");
     }
 }
@@ -481,6 +481,43 @@ fn planner_config_rejects_bad_values() {
     let c: PlannerConfig = toml::from_str(toml).unwrap();
     assert_eq!((c.prm.nodes, c.prm.connection_distance), (50, 3.0));
     assert!(toml::from_str::<PlannerConfig>("[prm]\nnodez = 50\n").is_err());
+    let mut c = PlannerConfig::default();
+    c.ga.tournament = c.ga.population + 1;
+    assert!(c.validate().unwrap_err().to_string().contains("planner.ga.tournament"));
+    let mut c = PlannerConfig::default();
+    c.aco.tau_min = c.aco.tau_max * 2.0;
+    assert!(c.validate().unwrap_err().to_string().contains("planner.aco.tau_min"));
+    assert!(toml::from_str::<PlannerConfig>("[aco]\nant = 5\n").is_err());
+}
+
+/// GA and ACO search the 8-connected grid A* searches: on an open map and on FE their paths
+/// are valid, never shorter than A*'s on the same grid (its optimum there, up to the links to
+/// start and goal), and not far above it.
+#[test]
+fn ga_and_aco_solve_on_the_grid_a_star_searches() {
+    let open = World::new("open", 10.0, 10.0, vec![]).unwrap();
+    let fe = map("fe");
+    let cases =
+        [(&open, Point::new(1.0, 1.0), Point::new(9.0, 7.5), 1.05), (&fe.world, query(&fe).0, query(&fe).1, 1.6)];
+    let mut config = PlannerConfig::default();
+    config.astar.resolution = config.ga.resolution;
+    assert_eq!(config.ga.resolution, config.aco.resolution, "both search one grid");
+    for (world, s, g, slack) in cases {
+        let best = plan_once(PlannerKind::Astar, world, R, &config, &s, &g, &mut rng(0)).unwrap();
+        let best = best.plan.path.unwrap().length();
+        for kind in [PlannerKind::Ga, PlannerKind::Aco] {
+            for seed in 0..3 {
+                let out = plan_once(kind, world, R, &config, &s, &g, &mut rng(seed)).unwrap();
+                let path = out.plan.path.unwrap_or_else(|| panic!("{kind} seed {seed}: {}", out.plan.status));
+                assert_valid(world, &path, &s, &g, &format!("{kind} seed {seed}"));
+                let len = path.length();
+                // The links to start and goal may differ from A*'s by at most a cell diagonal.
+                let cell = config.ga.resolution * std::f64::consts::SQRT_2;
+                assert!(len >= best - cell, "{kind} seed {seed}: {len} below A*'s {best}");
+                assert!(len <= slack * best, "{kind} seed {seed}: {len} vs A*'s {best}");
+            }
+        }
+    }
 }
 
 #[test]

@@ -161,7 +161,7 @@ eval_scenarios = 50
     let random = outcome_rates(&rollouts).0;
     // The trained policy, reloaded from its checkpoint, gives the same number.
     let bundle = Bundle::read(&out.join("checkpoint.bin")).unwrap();
-    let agent = Agent::load_parts(11, &cfg.agent, &bundle, &out).unwrap();
+    let agent = prm_ddpg::rl::Learner::Ddpg(Agent::load_parts(11, &cfg.agent, &bundle, &out).unwrap());
     let reloaded = prm_ddpg::experiment::evaluate(&agent, &cfg, &worlds, &eval_scenarios(&cfg, &worlds).unwrap(), 0)
         .unwrap()
         .success;

@@ -52,7 +52,8 @@ pub struct EvalArgs {
     /// Goal x,y in metres (default: the map's goal).
     #[arg(long)]
     pub goal: Option<String>,
-    /// Methods, comma-separated: prm-ddpg, prm, rrt, ddpg, prm-dwa, dwa, prm-ddpg-shield.
+    /// Methods, comma-separated: prm-ddpg, prm, rrt, ddpg, prm-dwa, dwa, prm-ddpg-shield, prm-dqn,
+    /// dqn. With a DQN-family checkpoint, prm-ddpg and ddpg run as prm-dqn and dqn.
     #[arg(long, default_value = "prm-ddpg,prm,rrt,ddpg,prm-dwa,dwa")]
     pub methods: String,
     /// Master seed of the planners, scenarios and unseen obstacles.
@@ -111,7 +112,7 @@ fn run_suite(
     suite: &std::path::Path,
     methods: Vec<Method>,
     cfg: ExperimentConfig,
-    agent: Option<crate::rl::Agent>,
+    agent: Option<crate::rl::Learner>,
     policy_radius: Option<f64>,
     policy_line: Option<String>,
 ) -> Result<()> {
@@ -182,7 +183,7 @@ fn slug(name: &str) -> String {
 
 /// Runs `eval`.
 pub fn run(args: EvalArgs) -> Result<()> {
-    let methods = Method::parse_list(&args.methods)?;
+    let mut methods = Method::parse_list(&args.methods)?;
     // Printed with the results, after the files are written.
     let mut policy_line = None;
     let (agent, mut cfg) = match &args.checkpoint {
@@ -204,6 +205,9 @@ pub fn run(args: EvalArgs) -> Result<()> {
         }
         None => (None, ExperimentConfig::default()),
     };
+    if let Some(learner) = &agent {
+        methods = methods.into_iter().map(|m| m.for_policy(learner.algorithm())).collect::<Result<_>>()?;
+    }
     let settings = match &args.config {
         Some(path) => super::load_config(path)?,
         None => ExperimentConfig::default(),

@@ -60,9 +60,11 @@ pub enum Command {
     /// Inspect and draw map files.
     #[command(subcommand)]
     Map(map::MapCommand),
-    /// Train a DDPG agent (progress bar, logs, checkpoints; --resume continues exactly).
+    /// Train a DDPG or DQN-family agent (progress bar, logs, checkpoints; --resume continues
+    /// exactly).
     Train(train::TrainArgs),
-    /// Plan a path with a classical planner (prm, rrt, astar, reference) and optionally drive it.
+    /// Plan a path with a classical planner (prm, rrt, astar, reference, ga, aco) and optionally
+    /// drive it.
     Plan(plan::PlanArgs),
     /// Evaluate a policy against PRM and RRT with pure pursuit on a map (the paper's Table I,
     /// random scenarios, unseen obstacles), with tables and figures.

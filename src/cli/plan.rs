@@ -27,7 +27,7 @@ pub struct PlanArgs {
     /// Map file (.toml, ROS .yaml or Gazebo .world) or built-in name (fe, se).
     #[arg(long)]
     pub map: String,
-    /// Planner: prm, rrt, astar or reference.
+    /// Planner: prm, rrt, astar, reference, ga (genetic algorithm) or aco (ant colony).
     #[arg(long)]
     pub planner: PlannerKind,
     /// Start x,y in metres (default: the map's start).

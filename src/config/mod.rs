@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::drive::{DriveLimits, DwaConfig, NavConfig, PursuitConfig, ShieldConfig};
-use crate::env::{EnvConfig, RewardConfig, ScenarioConfig};
+use crate::env::{EnvConfig, GridTaskConfig, RewardConfig, ScenarioConfig};
 use crate::error::{Error, FieldError, Result};
 use crate::io::{MAX_CONFIG_FILE_BYTES, parse_toml_str, read_text_limited};
 use crate::planning::PlannerConfig;
@@ -47,6 +47,18 @@ pub fn resolve_relative(base_file: &Path, written: &str) -> PathBuf {
     }
 }
 
+/// What `train` trains the agent for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Task {
+    /// Driving the robot with its lidar (the paper's task; every section but `[grid]`).
+    #[default]
+    Navigation,
+    /// Moving between the cells of the map's occupancy grid (`[grid]`, DQN family only): the
+    /// grid path planning of the DQN planners the paper compares with.
+    Grid,
+}
+
 /// The whole experiment file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
@@ -54,6 +66,10 @@ pub struct ExperimentConfig {
     /// Master seed: every random stream of a run (scenarios, noise, network init, replay
     /// sampling) is derived from it, so one seed fixes the whole run.
     pub seed: u64,
+    /// `"navigation"` (default) or `"grid"`.
+    pub task: Task,
+    /// The grid path-planning task (read when `task = "grid"`).
+    pub grid: GridTaskConfig,
     /// Maps to train on.
     pub map: MapSection,
     /// Robot geometry, limits and time step.
@@ -106,7 +122,7 @@ impl Validate for ExperimentConfig {
                 "shield.horizon_s",
                 self.shield.horizon_s,
                 format!(
-                    "must be at most dwa.horizon_s ({} s): DWA gathers the points the shield checks only that far                      ahead; lower shield.horizon_s or raise dwa.horizon_s",
+                    "must be at most dwa.horizon_s ({} s): DWA gathers the points the shield checks only that far ahead; lower shield.horizon_s or raise dwa.horizon_s",
                     self.dwa.horizon_s
                 ),
             ));
@@ -116,9 +132,25 @@ impl Validate for ExperimentConfig {
                 "shield.inflation",
                 self.shield.inflation,
                 format!(
-                    "must be at most dwa.inflation + dwa.clearance_range ({} m), the margin DWA gathers points                      within; lower shield.inflation or raise dwa.clearance_range",
+                    "must be at most dwa.inflation + dwa.clearance_range ({} m), the margin DWA gathers points within; lower shield.inflation or raise dwa.clearance_range",
                     self.dwa.inflation + self.dwa.clearance_range
                 ),
+            ));
+        }
+        self.grid.validate()?;
+        if self.task == Task::Grid && self.agent.algorithm != crate::rl::Algorithm::Dqn {
+            return Err(FieldError::new(
+                "task",
+                "grid",
+                "grid path planning has discrete moves: set agent.algorithm = \"dqn\" (the DQN family) with it",
+            ));
+        }
+        if self.agent.algorithm == crate::rl::Algorithm::Dqn && self.train.escape.window > 0 {
+            return Err(FieldError::new(
+                "train.escape.window",
+                self.train.escape.window,
+                "escape exploration holds continuous actions, which a DQN's action table does not have: set \
+                 train.escape.window = 0 with agent.algorithm = \"dqn\" (epsilon-greedy explores instead)",
             ));
         }
         let obs_dim = crate::env::obs_dim(self.lidar.beams);

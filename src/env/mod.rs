@@ -1,4 +1,5 @@
-//! The navigation environment, kept apart from the agent.
+//! The navigation environment, kept apart from the agent (and beside it, in [`grid_task`],
+//! grid path planning as an RL task for the DQN planners the paper compares with).
 //!
 //! An episode drives the robot from a start pose toward a goal point (later a PRM waypoint).
 //! Observation, in this order, each scaled to about [-1, 1]:
@@ -16,6 +17,7 @@ use crate::error::FieldError;
 use crate::validate::{self, Validate};
 
 mod geodesic;
+pub mod grid_task;
 mod nav_env;
 mod reward;
 mod rollout;
@@ -25,6 +27,7 @@ mod vec_env;
 
 pub use crate::sim::outcome::Outcome;
 pub use geodesic::{CostGrid, DistanceField};
+pub use grid_task::{GridEnv, GridEpisode, GridMap, GridTaskConfig};
 pub use nav_env::{NavEnv, NavState, StepResult, obs_dim};
 pub use reward::{ProgressMetric, RewardConfig, StepFacts};
 pub use rollout::{Rollout, outcome_rates, rollout_envs, rollout_scenarios};

@@ -29,7 +29,7 @@ use crate::env::ScenarioConfig;
 use crate::error::{Error, Result};
 use crate::experiment::make_env;
 use crate::planning::{Path, Planned, PlannerKind, plan_once, reference_path};
-use crate::rl::Agent;
+use crate::rl::Learner;
 use crate::rng;
 use crate::sim::geometry::{Point, Real};
 use crate::sim::robot::{DiffDrive, Pose};
@@ -66,7 +66,7 @@ pub const MAX_TRAJECTORY_BYTES: u64 = 2 << 30;
 /// Runs methods on cases of one map with one policy.
 pub struct Evaluator {
     cfg: ExperimentConfig,
-    agent: Option<Agent>,
+    agent: Option<Learner>,
     robot: DiffDrive,
     /// Keep every run's poses in [`Evaluation::trajectories`] (for `trajectories.json`).
     keep_trajectories: bool,
@@ -77,7 +77,7 @@ pub struct Evaluator {
 impl Evaluator {
     /// An evaluator for the robot, lidar, planners and `[drive]` limits of `cfg`, driving with
     /// `agent` where a method needs the policy.
-    pub fn new(cfg: ExperimentConfig, agent: Option<Agent>) -> Self {
+    pub fn new(cfg: ExperimentConfig, agent: Option<Learner>) -> Self {
         let robot = DiffDrive::new(cfg.robot.clone());
         Self { cfg, agent, robot, keep_trajectories: true, keep_failures: 0 }
     }
@@ -445,9 +445,9 @@ impl Evaluator {
                 record.escapes = Some(dwa.escapes());
                 wd.drive
             }
-            (Method::PrmDdpg | Method::Ddpg | Method::PrmDdpgShield, Some(agent)) => {
+            (Method::PrmDdpg | Method::Ddpg | Method::PrmDdpgShield | Method::PrmDqn | Method::Dqn, Some(agent)) => {
                 let waypoints = match method {
-                    Method::Ddpg => vec![case.goal],
+                    Method::Ddpg | Method::Dqn => vec![case.goal],
                     _ => path.as_ref().map(|p| p.points.clone()).unwrap_or_default(),
                 };
                 let mut env = make_env(&self.cfg, actual.clone())?;
@@ -456,7 +456,7 @@ impl Evaluator {
                     Ok([a[0], a[1]])
                 });
                 let mut replan = self.replanner(replan_seed);
-                let replanner = (method != Method::Ddpg && nav.replan)
+                let replanner = (!method.policy_alone() && nav.replan)
                     .then(|| Replanner { plan: &mut replan, start_clearance: self.planning_radius() });
                 // The policy drives, alone or behind DWA's collision check.
                 let (mut plain, mut shielded) = (None, None);
@@ -473,7 +473,7 @@ impl Evaluator {
                     record.overrides = Some(s.overrides());
                     record.escapes = Some(s.escapes());
                 }
-                if method != Method::Ddpg {
+                if !method.policy_alone() {
                     record.switches = Some(wd.switches.len());
                     record.replans = nav.replan.then_some(wd.replans);
                 }

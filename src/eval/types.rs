@@ -9,6 +9,7 @@ use super::report::{Report, Timing};
 use crate::drive::Outcome;
 use crate::error::{Error, Result};
 use crate::planning::{PlanStatus, Planned, PlannerKind};
+use crate::rl::Algorithm;
 use crate::sim::geometry::{Point, Real};
 use crate::sim::robot::Pose;
 use crate::sim::world::{Obstacle, World};
@@ -39,13 +40,28 @@ pub enum Method {
     /// wherever the policy's command would come too near a lidar hit ([`crate::drive::shield`]).
     #[serde(rename = "prm-ddpg-shield")]
     PrmDdpgShield,
+    /// PRM waypoints driven by a DQN-family policy (the paper's Table II and III comparison).
+    #[serde(rename = "prm-dqn")]
+    PrmDqn,
+    /// A DQN-family policy alone, given the final goal.
+    #[serde(rename = "dqn")]
+    Dqn,
 }
 
 impl Method {
     /// All methods, in the order tables list them (the paper's Table I order, then DDPG, then
-    /// the classical local planner, then the shielded policy).
-    pub const ALL: [Method; 7] =
-        [Method::PrmDdpg, Method::Prm, Method::Rrt, Method::Ddpg, Method::PrmDwa, Method::Dwa, Method::PrmDdpgShield];
+    /// the classical local planner, then the shielded policy, then the DQN family's).
+    pub const ALL: [Method; 9] = [
+        Method::PrmDdpg,
+        Method::Prm,
+        Method::Rrt,
+        Method::Ddpg,
+        Method::PrmDwa,
+        Method::Dwa,
+        Method::PrmDdpgShield,
+        Method::PrmDqn,
+        Method::Dqn,
+    ];
 
     /// Command-line and file name.
     pub fn name(self) -> &'static str {
@@ -57,6 +73,8 @@ impl Method {
             Method::PrmDwa => "prm-dwa",
             Method::Dwa => "dwa",
             Method::PrmDdpgShield => "prm-ddpg-shield",
+            Method::PrmDqn => "prm-dqn",
+            Method::Dqn => "dqn",
         }
     }
 
@@ -70,34 +88,62 @@ impl Method {
             Method::PrmDwa => "PRM-DWA",
             Method::Dwa => "DWA",
             Method::PrmDdpgShield => "PRM-DDPG+shield",
+            Method::PrmDqn => "PRM-DQN",
+            Method::Dqn => "DQN",
         }
     }
 
     /// Whether the method drives with the learned policy.
     pub fn uses_policy(self) -> bool {
-        matches!(self, Method::PrmDdpg | Method::Ddpg | Method::PrmDdpgShield)
+        matches!(self, Method::PrmDdpg | Method::Ddpg | Method::PrmDdpgShield | Method::PrmDqn | Method::Dqn)
+    }
+
+    /// Whether the policy drives alone toward the final goal (no planner).
+    pub fn policy_alone(self) -> bool {
+        matches!(self, Method::Ddpg | Method::Dqn)
+    }
+
+    /// The method as it runs with a policy of `algorithm`: the DDPG names stand for the DQN
+    /// ones with a DQN-family policy (so the default method list fits either), and a method
+    /// of one family refuses a policy of the other.
+    pub fn for_policy(self, algorithm: Algorithm) -> Result<Method> {
+        match (self, algorithm) {
+            (Method::PrmDdpg, Algorithm::Dqn) => Ok(Method::PrmDqn),
+            (Method::Ddpg, Algorithm::Dqn) => Ok(Method::Dqn),
+            (Method::PrmDdpgShield, Algorithm::Dqn) => Err(Error::Usage(
+                "--methods prm-ddpg-shield: the shield drives DDPG policies; this checkpoint holds a DQN-family \
+                 policy (use prm-dqn)"
+                    .into(),
+            )),
+            (Method::PrmDqn | Method::Dqn, Algorithm::Ddpg) => Err(Error::Usage(format!(
+                "--methods {self}: this checkpoint holds a DDPG policy, not a DQN-family one: use prm-ddpg or ddpg"
+            ))),
+            _ => Ok(self),
+        }
     }
 
     /// Whether the method hands PRM's waypoints to a local controller through the follower
     /// (rather than pursuing a path or aiming at the goal).
     pub fn follows_waypoints(self) -> bool {
-        matches!(self, Method::PrmDdpg | Method::PrmDwa | Method::PrmDdpgShield)
+        matches!(self, Method::PrmDdpg | Method::PrmDwa | Method::PrmDdpgShield | Method::PrmDqn)
     }
 
     /// The global planner the method starts with, if any.
     pub fn planner(self) -> Option<PlannerKind> {
         match self {
-            Method::PrmDdpg | Method::Prm | Method::PrmDwa | Method::PrmDdpgShield => Some(PlannerKind::Prm),
+            Method::PrmDdpg | Method::Prm | Method::PrmDwa | Method::PrmDdpgShield | Method::PrmDqn => {
+                Some(PlannerKind::Prm)
+            }
             Method::Rrt => Some(PlannerKind::Rrt),
             Method::Dwa => Some(PlannerKind::Reference),
-            Method::Ddpg => None,
+            Method::Ddpg | Method::Dqn => None,
         }
     }
 
     /// Whether the method draws nothing at random, so the query runs it once, not once per
     /// planner seed.
     pub fn deterministic(self) -> bool {
-        matches!(self, Method::Ddpg | Method::Dwa)
+        matches!(self, Method::Ddpg | Method::Dwa | Method::Dqn)
     }
 
     /// Parses a comma-separated list (`prm,rrt,prm-ddpg,ddpg`), keeping table order and

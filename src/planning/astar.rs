@@ -68,7 +68,7 @@ fn round_down(x: Real) -> f32 {
 }
 
 /// Moves of the 16-neighbourhood; the first 8 are the 8-neighbourhood.
-const MOVES: [(i32, i32); 16] = [
+pub(crate) const MOVES: [(i32, i32); 16] = [
     (1, 0),
     (-1, 0),
     (0, 1),
@@ -201,7 +201,7 @@ impl OccupancyGrid {
     }
 
     /// The cell containing `p`, clamped to the grid.
-    fn cell_of(&self, p: &Point) -> (usize, usize) {
+    pub(crate) fn cell_of(&self, p: &Point) -> (usize, usize) {
         let i = (p.x / self.resolution).floor().clamp(0.0, (self.nx - 1) as Real) as usize;
         let j = (p.y / self.resolution).floor().clamp(0.0, (self.ny - 1) as Real) as usize;
         (i, j)
@@ -229,7 +229,7 @@ impl<'w> GridAstar<'w> {
 
     /// Whether the straight move between the centres of cells `a` and `b` (both free) is free:
     /// certified by the cells' clearance bounds when they suffice, else checked exactly.
-    fn edge_free(&self, a: (usize, usize), b: (usize, usize), len: Real) -> bool {
+    pub(crate) fn edge_free(&self, a: (usize, usize), b: (usize, usize), len: Real) -> bool {
         // Every point of the segment is within len/2 of an end... and clearance is 1-Lipschitz:
         // the segment's clearance is at least (m_a + m_b - len) / 2 above the radius.
         let (ma, mb) = (self.grid.margin_at(a.0, a.1) as Real, self.grid.margin_at(b.0, b.1) as Real);
@@ -241,7 +241,7 @@ impl<'w> GridAstar<'w> {
 
     /// Cells next to `p` (its own and the 8 around it) whose centres it reaches by a free
     /// straight segment, with the segment lengths.
-    fn links(&self, p: &Point) -> Vec<(usize, Real)> {
+    pub(crate) fn links(&self, p: &Point) -> Vec<(usize, Real)> {
         let (ci, cj) = self.grid.cell_of(p);
         let mut out = Vec::new();
         for dj in -1i64..=1 {

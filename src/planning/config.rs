@@ -8,7 +8,9 @@ use crate::sim::geometry::{Point, Real};
 use crate::sim::world::World;
 use crate::validate::{self, Validate};
 
+use super::aco::AcoConfig;
 use super::astar::AstarConfig;
+use super::ga::GaConfig;
 use super::path::CornerConfig;
 use super::prm::PrmConfig;
 use super::reference::ReferenceConfig;
@@ -30,6 +32,10 @@ pub struct PlannerConfig {
     pub rrt: RrtConfig,
     /// Grid A*.
     pub astar: AstarConfig,
+    /// Genetic algorithm on the grid.
+    pub ga: GaConfig,
+    /// Ant colony optimisation on the grid.
+    pub aco: AcoConfig,
     /// Shortest-path reference.
     pub reference: ReferenceConfig,
     /// Shortcut smoothing of planned paths.
@@ -75,6 +81,8 @@ impl Default for PlannerConfig {
             prm: PrmConfig::default(),
             rrt: RrtConfig::default(),
             astar: AstarConfig::default(),
+            ga: GaConfig::default(),
+            aco: AcoConfig::default(),
             reference: ReferenceConfig::default(),
             smoothing: SmoothingConfig::default(),
             corners: CornerConfig::default(),
@@ -110,6 +118,8 @@ impl Validate for PlannerConfig {
         self.prm.validate()?;
         self.rrt.validate()?;
         self.astar.validate()?;
+        self.ga.validate()?;
+        self.aco.validate()?;
         self.reference.validate()?;
         self.smoothing.validate()?;
         self.corners.validate()?;

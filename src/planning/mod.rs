@@ -1,5 +1,6 @@
-//! Global planners and the paths they return: PRM, RRT (and RRT*), grid A*, the shortest-path
-//! reference, shortcut smoothing, path metrics and a pure pursuit follower.
+//! Global planners and the paths they return: PRM, RRT (and RRT*), grid A*, a genetic
+//! algorithm and ant colony optimisation on the same grid, the shortest-path reference,
+//! shortcut smoothing and path metrics.
 //!
 //! Every planner reads the [`World`] with the robot's radius, checks
 //! every edge exactly with `World::segment_free` (never by sampling along it), takes its RNG
@@ -7,9 +8,12 @@
 //! [`Plan`] whose [`PlanStatus`] tells solved, invalid start, invalid goal, no path and budget
 //! exhausted apart. A solved path starts at the query's start and ends at its goal.
 
+pub mod aco;
 pub mod astar;
 pub mod config;
+pub mod ga;
 mod graph;
+pub(crate) mod grid_graph;
 pub mod path;
 pub mod plan;
 pub mod prm;
@@ -22,14 +26,17 @@ mod tangent;
 use std::time::Instant;
 
 use rand::Rng;
+
 use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
 use crate::sim::geometry::{Point, Real};
 use crate::sim::world::World;
 
+pub use aco::{Aco, AcoConfig};
 pub use astar::{AstarConfig, GridAstar, OccupancyGrid};
 pub use config::{PlannerConfig, SmoothingConfig};
+pub use ga::{Ga, GaConfig};
 pub use path::{CornerConfig, Path, PathMetrics, count_corners, simplify_rdp};
 pub use plan::{Plan, PlanStatus, check_query};
 pub use prm::{Prm, PrmConfig};
@@ -49,11 +56,22 @@ pub enum PlannerKind {
     Astar,
     /// The shortest-path reference (see [`reference_path`]).
     Reference,
+    /// Genetic algorithm on the grid (see [`Ga`]).
+    Ga,
+    /// Ant colony optimisation on the grid (see [`Aco`]).
+    Aco,
 }
 
 impl PlannerKind {
     /// All planners, in the order summaries list them.
-    pub const ALL: [PlannerKind; 4] = [PlannerKind::Prm, PlannerKind::Rrt, PlannerKind::Astar, PlannerKind::Reference];
+    pub const ALL: [PlannerKind; 6] = [
+        PlannerKind::Prm,
+        PlannerKind::Rrt,
+        PlannerKind::Astar,
+        PlannerKind::Reference,
+        PlannerKind::Ga,
+        PlannerKind::Aco,
+    ];
 
     /// The lower-case name used on the command line and in JSON.
     pub fn name(self) -> &'static str {
@@ -62,13 +80,22 @@ impl PlannerKind {
             PlannerKind::Rrt => "rrt",
             PlannerKind::Astar => "astar",
             PlannerKind::Reference => "reference",
+            PlannerKind::Ga => "ga",
+            PlannerKind::Aco => "aco",
         }
     }
 
     /// Whether the planner draws random numbers (the others ignore the RNG and `--runs`
     /// repeats them identically).
     pub fn is_random(self) -> bool {
-        matches!(self, PlannerKind::Prm | PlannerKind::Rrt)
+        matches!(self, PlannerKind::Prm | PlannerKind::Rrt | PlannerKind::Ga | PlannerKind::Aco)
+    }
+
+    /// Whether a query without a path ends in [`PlanStatus::NoPath`], a proof at the planner's
+    /// resolution (the grid searches, the visibility graph), rather than in
+    /// [`PlanStatus::BudgetExhausted`] (the sampling planners).
+    pub fn proves_no_path(self) -> bool {
+        !matches!(self, PlannerKind::Prm | PlannerKind::Rrt)
     }
 }
 
@@ -99,7 +126,7 @@ pub struct Planned {
     pub plan: Plan,
     /// Length before smoothing, metres, when a path was found.
     pub raw_length: Option<Real>,
-    /// Time spent before the query, seconds: the PRM roadmap build or the A* grid.
+    /// Time spent before the query, seconds: the PRM roadmap build or the grid (A*, GA, ACO).
     pub setup_time_s: Real,
     /// Roadmap or tree edges (empty for A* and the reference).
     pub graph: Vec<(Point, Point)>,
@@ -146,6 +173,18 @@ pub fn plan_once<R: Rng + ?Sized>(
         }
         PlannerKind::Reference => {
             (reference_path(world, radius, start, goal, &config.reference)?, 0.0, Vec::new(), Vec::new())
+        }
+        PlannerKind::Ga => {
+            let t = Instant::now();
+            let ga = Ga::new(world, radius, &config.ga)?;
+            let setup = t.elapsed().as_secs_f64();
+            (ga.plan(start, goal, rng), setup, Vec::new(), Vec::new())
+        }
+        PlannerKind::Aco => {
+            let t = Instant::now();
+            let aco = Aco::new(world, radius, &config.aco)?;
+            let setup = t.elapsed().as_secs_f64();
+            (aco.plan(start, goal, rng), setup, Vec::new(), Vec::new())
         }
     };
     let raw_length = plan.path.as_ref().map(Path::length);

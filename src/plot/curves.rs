@@ -133,6 +133,47 @@ pub fn training_charts(dir: &Path) -> Result<Vec<Chart>> {
     ])
 }
 
+/// The learning curve of one group of runs (seeds of one setting): the mean validation
+/// success (`eval.csv`) over the runs at the steps every run evaluated at, with the lowest and
+/// highest run thin beside it, in `color`. Empty when the runs share no step.
+pub fn spread_series(label: &str, run_dirs: &[PathBuf], color: Rgb) -> Result<Vec<Series>> {
+    let mut by_step: std::collections::BTreeMap<u64, Vec<f64>> = std::collections::BTreeMap::new();
+    for dir in run_dirs {
+        for (step, success) in log_points(&dir.join("eval.csv"), "step", "success")? {
+            by_step.entry(step as u64).or_default().push(100.0 * success);
+        }
+    }
+    let runs = run_dirs.len();
+    let full: Vec<(f64, &Vec<f64>)> =
+        by_step.iter().filter(|(_, v)| v.len() == runs).map(|(s, v)| (*s as f64, v)).collect();
+    if full.is_empty() {
+        return Ok(Vec::new());
+    }
+    let mean = full.iter().map(|(s, v)| (*s, v.iter().sum::<f64>() / v.len() as f64)).collect();
+    let lo = full.iter().map(|(s, v)| (*s, v.iter().copied().fold(f64::INFINITY, f64::min))).collect();
+    let hi = full.iter().map(|(s, v)| (*s, v.iter().copied().fold(f64::NEG_INFINITY, f64::max))).collect();
+    Ok(vec![
+        Series { label: format!("{label} (mean of {runs})"), points: mean, color, width: 3 },
+        Series { label: "lowest / highest run".into(), points: lo, color, width: 1 },
+        Series { label: String::new(), points: hi, color, width: 1 },
+    ])
+}
+
+/// The chart of validation success against steps for the groups of runs `groups` (label,
+/// run directories), one colour a group.
+pub fn comparison_chart(groups: &[(String, Vec<PathBuf>)]) -> Result<Chart> {
+    let mut series = Vec::new();
+    for (k, (label, dirs)) in groups.iter().enumerate() {
+        series.extend(spread_series(label, dirs, Rgb::PALETTE[k % Rgb::PALETTE.len()])?);
+    }
+    Ok(Chart {
+        title: "Validation success during training".into(),
+        x_label: "environment steps".into(),
+        y_label: "success (%)".into(),
+        series,
+    })
+}
+
 /// Draws the run in `dir` to `out` (`.png` or `.svg`).
 pub fn draw_training(dir: &Path, out: &Path) -> Result<()> {
     render_charts(&training_charts(dir)?, 2, out)

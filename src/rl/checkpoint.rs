@@ -32,7 +32,7 @@ pub const AGENT_FORMAT_VERSION: u32 = 1;
 ///
 /// Burn writes an optimizer's state in the iteration order of a hash map, which changes from
 /// process to process; sorting makes one run's checkpoint byte-identical to the next one's.
-fn canonical_pack(bytes: Bytes) -> Result<Vec<u8>, burn_pack::Error> {
+pub(crate) fn canonical_pack(bytes: Bytes) -> Result<Vec<u8>, burn_pack::Error> {
     let reader = burn_pack::Reader::from_bytes(bytes)?;
     let scalars = reader.scalars().clone();
     let metadata = reader.metadata().clone();
@@ -61,7 +61,7 @@ struct AgentMeta {
     rng_word_pos: String,
 }
 
-fn module_bytes<M: Module>(m: &M, name: &str) -> Result<Vec<u8>> {
+pub(crate) fn module_bytes<M: Module>(m: &M, name: &str) -> Result<Vec<u8>> {
     m.clone()
         .into_record()
         .into_bytes()
@@ -69,7 +69,7 @@ fn module_bytes<M: Module>(m: &M, name: &str) -> Result<Vec<u8>> {
         .map_err(|e| Error::internal(format!("cannot serialise `{name}`: {e}")))
 }
 
-fn load_module<M: Module>(m: M, bundle: &Bundle, name: &str, origin: &Path) -> Result<M> {
+pub(crate) fn load_module<M: Module>(m: M, bundle: &Bundle, name: &str, origin: &Path) -> Result<M> {
     let bytes = bundle.require(name, origin)?;
     let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes.to_vec()))
         .map_err(|e| Error::checkpoint(origin, format!("part `{name}`: {e}")))?;
@@ -93,7 +93,7 @@ fn unhex32(s: &str) -> Option<[u8; 32]> {
 }
 
 /// Whether every float parameter of `m` is finite; `Err` with the name otherwise.
-fn check_finite<M: Module>(m: &M, name: &str) -> Result<()> {
+pub(crate) fn check_finite<M: Module>(m: &M, name: &str) -> Result<()> {
     struct Finite(Result<bool>);
     impl burn::module::ModuleVisitor for Finite {
         fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<burn::tensor::Tensor<D>>) {

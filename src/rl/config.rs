@@ -121,10 +121,156 @@ impl Validate for NoiseConfig {
     }
 }
 
+/// Which learner trains the policy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Algorithm {
+    /// DDPG, or TD3 by its knobs (continuous actions, the paper's learner).
+    Ddpg,
+    /// The DQN family (discrete actions, `[agent.dqn]`): DQN, Double, Dueling, D3QN, with
+    /// prioritized replay and n-step returns as options.
+    Dqn,
+}
+
+/// How a DQN's target network follows the online one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TargetUpdate {
+    /// Copied every `target_update_interval` updates (Mnih et al. 2015).
+    Hard,
+    /// Polyak-averaged by `agent.tau` after every update.
+    Soft,
+}
+
+/// `[agent.dqn]`: the DQN family's actions, networks and options. Used when
+/// `agent.algorithm = "dqn"`; the shared keys of `[agent]` (backend, init, l2, grad_threshold,
+/// Adam's betas and epsilon, batch_size, buffer_capacity, gamma, tau, warmup_steps) apply too.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DqnConfig {
+    /// The discrete actions, each `[a_v, a_w]` in the actor's units ([-1, 1]: `a_v = -1` stands
+    /// still, `1` is v_max; `a_w` is the share of w_max, left positive). 2 to 64 of them.
+    pub actions: Vec<[f64; 2]>,
+    /// Widths of the Q-network's two hidden layers, units.
+    pub hidden: [usize; 2],
+    /// Adam step size, dimensionless.
+    pub lr: f64,
+    /// Double DQN (van Hasselt et al. 2016): the online network picks the next action, the
+    /// target network values it.
+    pub double: bool,
+    /// Dueling head (Wang et al. 2016): `Q = V + A - mean(A)`.
+    pub dueling: bool,
+    /// Steps of the return before bootstrapping (1: one-step TD).
+    pub n_step: usize,
+    /// Prioritized experience replay (Schaul et al. 2016, proportional variant).
+    pub prioritized: bool,
+    /// Priority exponent: `P(i) ~ (|delta_i| + priority_epsilon)^alpha`.
+    pub priority_alpha: f64,
+    /// Importance-sampling exponent at the start, annealed linearly to 1 over
+    /// `priority_beta_steps` environment steps.
+    pub priority_beta: f64,
+    /// Environment steps over which the importance-sampling exponent reaches 1.
+    pub priority_beta_steps: u64,
+    /// Added to every |TD error| so no transition's priority is zero.
+    pub priority_epsilon: f64,
+    /// Exploration: probability of a uniformly random action at the first step.
+    pub epsilon_start: f64,
+    /// Exploration probability after the decay.
+    pub epsilon_end: f64,
+    /// Environment steps over which epsilon falls linearly from start to end.
+    pub epsilon_decay_steps: u64,
+    /// `"hard"` (copy every `target_update_interval` updates) or `"soft"` (`agent.tau`).
+    pub target_update: TargetUpdate,
+    /// Updates between hard target copies.
+    pub target_update_interval: u64,
+    /// Huber loss on the TD error (Mnih et al. 2015's error clipping); false is the squared
+    /// error.
+    pub huber: bool,
+}
+
+impl Default for DqnConfig {
+    fn default() -> Self {
+        Self {
+            // Seven (v, w) pairs: straight on at full speed, gentle turns at full speed, sharp
+            // turns at half speed, turns in place.
+            actions: vec![[1.0, 0.0], [1.0, 0.5], [1.0, -0.5], [0.0, 1.0], [0.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]],
+            hidden: [64, 64],
+            lr: 5e-4,
+            double: false,
+            dueling: false,
+            n_step: 1,
+            prioritized: false,
+            // Schaul et al. 2016, proportional variant.
+            priority_alpha: 0.6,
+            priority_beta: 0.4,
+            priority_beta_steps: 300_000,
+            priority_epsilon: 1e-6,
+            epsilon_start: 1.0,
+            epsilon_end: 0.05,
+            epsilon_decay_steps: 100_000,
+            target_update: TargetUpdate::Hard,
+            target_update_interval: 1000,
+            huber: true,
+        }
+    }
+}
+
+/// Most discrete actions accepted.
+pub const MAX_DISCRETE_ACTIONS: usize = 64;
+/// Longest n-step return accepted.
+const MAX_N_STEP: usize = 100;
+
+impl Validate for DqnConfig {
+    fn validate(&self) -> Result<(), FieldError> {
+        validate::count_in_range("agent.dqn.actions", self.actions.len(), 2, MAX_DISCRETE_ACTIONS)?;
+        for (i, a) in self.actions.iter().enumerate() {
+            for (k, v) in a.iter().enumerate() {
+                validate::in_range(&format!("agent.dqn.actions[{i}][{k}]"), *v, -1.0, 1.0)?;
+            }
+        }
+        for (i, &h) in self.hidden.iter().enumerate() {
+            validate::count_in_range(&format!("agent.dqn.hidden[{i}]"), h, 1, MAX_HIDDEN)?;
+        }
+        validate::in_range("agent.dqn.lr", self.lr, 1e-12, 1.0)?;
+        validate::count_in_range("agent.dqn.n_step", self.n_step, 1, MAX_N_STEP)?;
+        validate::in_range("agent.dqn.priority_alpha", self.priority_alpha, 0.0, 1.0)?;
+        validate::in_range("agent.dqn.priority_beta", self.priority_beta, 0.0, 1.0)?;
+        validate::in_range("agent.dqn.priority_epsilon", self.priority_epsilon, 1e-12, 1.0)?;
+        validate::in_range("agent.dqn.epsilon_start", self.epsilon_start, 0.0, 1.0)?;
+        validate::in_range("agent.dqn.epsilon_end", self.epsilon_end, 0.0, self.epsilon_start)?;
+        if self.target_update_interval == 0 {
+            return Err(FieldError::new("agent.dqn.target_update_interval", 0, "must be at least 1 update"));
+        }
+        Ok(())
+    }
+}
+
+impl DqnConfig {
+    /// Exploration probability after `steps` environment steps.
+    pub fn epsilon(&self, steps: u64) -> f64 {
+        let left = if self.epsilon_decay_steps == 0 {
+            0.0
+        } else {
+            1.0 - (steps as f64 / self.epsilon_decay_steps as f64).min(1.0)
+        };
+        self.epsilon_end + (self.epsilon_start - self.epsilon_end) * left
+    }
+
+    /// Importance-sampling exponent after `steps` environment steps.
+    pub fn priority_beta_at(&self, steps: u64) -> f64 {
+        let done =
+            if self.priority_beta_steps == 0 { 1.0 } else { (steps as f64 / self.priority_beta_steps as f64).min(1.0) };
+        self.priority_beta + (1.0 - self.priority_beta) * done
+    }
+}
+
 /// `[agent]`: networks, optimisers, replay, exploration and the TD3 knobs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AgentConfig {
+    /// `"ddpg"` (the paper's learner, TD3 by its knobs) or `"dqn"` (discrete actions,
+    /// `[agent.dqn]`).
+    pub algorithm: Algorithm,
     /// CPU backend: `"flex"` or `"ndarray"`.
     pub backend: BackendKind,
     /// Weight initialisation: `"kaiming"` (PyTorch/Burn) or `"glorot"` (MATLAB).
@@ -171,11 +317,15 @@ pub struct AgentConfig {
     pub target_noise: f64,
     /// Clip of the target smoothing noise, action units.
     pub target_noise_clip: f64,
+    /// The DQN family's settings (read when `algorithm = "dqn"`).
+    pub dqn: DqnConfig,
 }
 
 impl Default for AgentConfig {
     fn default() -> Self {
         Self {
+            // The paper's learner.
+            algorithm: Algorithm::Ddpg,
             // Measured about 2x faster than ndarray for the full update here (rl module docs).
             backend: BackendKind::Flex,
             // Burn's and PyTorch's default; MATLAB's Glorot is one key away.
@@ -215,6 +365,7 @@ impl Default for AgentConfig {
             target_noise: 0.0,
             // TD3's usual clip, inert while target_noise = 0.
             target_noise_clip: 0.5,
+            dqn: DqnConfig::default(),
         }
     }
 }
@@ -282,6 +433,7 @@ impl Validate for AgentConfig {
         validate::count_in_range("agent.policy_delay", self.policy_delay, 1, MAX_POLICY_DELAY)?;
         validate::in_range("agent.target_noise", self.target_noise, 0.0, 10.0)?;
         validate::in_range("agent.target_noise_clip", self.target_noise_clip, 0.0, 10.0)?;
+        self.dqn.validate()?;
         Ok(())
     }
 }

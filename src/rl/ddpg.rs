@@ -62,7 +62,7 @@ pub fn devices(kind: BackendKind) -> (Device, Device) {
 }
 
 /// Adam as MATLAB configures it for the paper: betas, epsilon, coupled L2, per-tensor clipping.
-fn adam(cfg: &AgentConfig) -> ModuleOptimizer {
+pub(crate) fn adam(cfg: &AgentConfig) -> ModuleOptimizer {
     // `init()`, not `build()`: `build()` silently drops the gradient clipping.
     AdamConfig::new()
         .with_beta_1(cfg.adam_beta1 as f32)

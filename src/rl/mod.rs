@@ -1,5 +1,7 @@
-//! The DDPG agent (paper section III-B and IV-B): networks, learner, replay buffer, noise and
-//! the agent's checkpoint parts. Nothing here knows the environment or the training loop.
+//! The learners: the DDPG agent (paper section III-B and IV-B) with its networks, replay
+//! buffer, noise and checkpoint parts, and beside it the DQN family on discrete actions
+//! ([`dqn`], with prioritized replay in [`per`]); [`Learner`] is either. Nothing here knows the
+//! environment or the training loop.
 //!
 //! TD3 is a configuration of the same learner ([`AgentConfig::td3`]), as in Stable-Baselines3.
 //!
@@ -13,13 +15,19 @@
 pub mod checkpoint;
 pub mod config;
 pub mod ddpg;
+pub mod dqn;
 mod flush;
+pub mod learner;
 pub mod networks;
 pub mod noise;
+pub mod per;
 pub mod replay;
 
-pub use config::{AgentConfig, BackendKind, InitKind, NoiseConfig, NoiseKind};
+pub use config::{AgentConfig, Algorithm, BackendKind, DqnConfig, InitKind, NoiseConfig, NoiseKind, TargetUpdate};
 pub use ddpg::{Agent, UpdateStats, devices, host_values, soft_update};
+pub use dqn::{DqnAgent, DqnBatch};
+pub use learner::Learner;
 pub use networks::{ACTION_DIM, Actor, Critic, NetworkShape};
 pub use noise::{ActionNoise, NoiseState};
+pub use per::Priorities;
 pub use replay::{Batch, ReplayBuffer, Transition};

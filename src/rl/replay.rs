@@ -179,6 +179,23 @@ impl ReplayBuffer {
         Ok(())
     }
 
+    /// The row the next [`push`](Self::push) writes.
+    pub fn next_row(&self) -> usize {
+        self.next
+    }
+
+    /// The row written `stride` pushes after `row`, if it is written yet. With `n` environments
+    /// pushing one transition each per step in a fixed order, `stride = n` is the same
+    /// environment's next transition (n-step returns read it).
+    pub fn later_row(&self, row: usize, stride: usize) -> Option<usize> {
+        if row >= self.len || stride >= self.capacity {
+            return None;
+        }
+        // Pushes since `row` was written, less one.
+        let age = (self.next + self.capacity - 1 - row) % self.capacity;
+        (age >= stride).then(|| (row + stride) % self.capacity)
+    }
+
     /// The transition in row `i` (row order, not age order), or `None` past `len`.
     pub fn get(&self, i: usize) -> Option<Transition<'_>> {
         if i >= self.len {

@@ -8,7 +8,6 @@
 //! compared on the same cases rather than on the cases each drew with its own seed. These are
 //! validation scenarios, which picked `best.bin`: quote test figures from `eval`.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -16,8 +15,8 @@ use serde::{Deserialize, Serialize};
 use super::{Manifest, RESULT_FILE, SweepRun, read_manifest};
 use crate::error::{Error, Result};
 use crate::experiment::{eval_scenarios, evaluate, load_policy, load_train_worlds, load_validation_worlds};
-use crate::plot::curves::log_points;
-use crate::plot::{Chart, Rgb, Series, render_charts};
+use crate::plot::curves::{comparison_chart, log_points};
+use crate::plot::{Chart, render_charts};
 use crate::run_dir::{BEST_FILE, CONFIG_FILE, EVAL_LOG, TRAIN_LOG};
 use crate::stats::{bootstrap_mean_interval, interquartile_mean};
 
@@ -219,40 +218,21 @@ impl SweepReport {
 /// The learning curves (`eval.csv` success against step) of every setting: the mean over its
 /// finished seeds, and the lowest and highest seed thin beside it.
 fn curves(dir: &Path, manifest: &Manifest, report: &SweepReport) -> Result<Vec<Chart>> {
-    let mut series = Vec::new();
-    for (k, r) in report.settings.iter().enumerate() {
-        let color = Rgb::PALETTE[k % Rgb::PALETTE.len()];
-        let mut by_step: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
-        let mut runs = 0;
-        for run in manifest.runs.iter().filter(|x| x.setting == r.setting) {
-            let log = run.dir(dir).join(EVAL_LOG.name);
-            if !run.dir(dir).join(RESULT_FILE).is_file() || !log.is_file() {
-                continue;
-            }
-            runs += 1;
-            for (step, success) in log_points(&log, "step", "success")? {
-                by_step.entry(step as u64).or_default().push(100.0 * success);
-            }
-        }
-        // Steps every finished seed evaluated at.
-        let full: Vec<(f64, &Vec<f64>)> =
-            by_step.iter().filter(|(_, v)| v.len() == runs).map(|(s, v)| (*s as f64, v)).collect();
-        if full.is_empty() {
-            continue;
-        }
-        let mean = full.iter().map(|(s, v)| (*s, v.iter().sum::<f64>() / v.len() as f64)).collect();
-        let lo = full.iter().map(|(s, v)| (*s, v.iter().copied().fold(f64::INFINITY, f64::min))).collect();
-        let hi = full.iter().map(|(s, v)| (*s, v.iter().copied().fold(f64::NEG_INFINITY, f64::max))).collect();
-        series.push(Series { label: format!("{} (mean of {runs})", r.setting), points: mean, color, width: 3 });
-        series.push(Series { label: "lowest / highest seed".into(), points: lo, color, width: 1 });
-        series.push(Series { label: String::new(), points: hi, color, width: 1 });
-    }
-    Ok(vec![Chart {
-        title: "Validation success during training".into(),
-        x_label: "environment steps".into(),
-        y_label: "success (%)".into(),
-        series,
-    }])
+    let groups: Vec<(String, Vec<PathBuf>)> = report
+        .settings
+        .iter()
+        .map(|r| {
+            let finished = manifest
+                .runs
+                .iter()
+                .filter(|x| x.setting == r.setting)
+                .map(|x| x.dir(dir))
+                .filter(|d| d.join(RESULT_FILE).is_file() && d.join(EVAL_LOG.name).is_file())
+                .collect();
+            (r.setting.clone(), finished)
+        })
+        .collect();
+    Ok(vec![comparison_chart(&groups)?])
 }
 
 /// Builds the report of the sweep in `dir` and writes `report.md`, `report.csv`,

@@ -36,7 +36,7 @@ impl Trainer {
     /// Test builds: makes the actor's weights NaN.
     #[cfg(test)]
     pub(super) fn poison_weights(&mut self) {
-        self.agent.poison_actor();
+        self.agent.poison();
     }
 
     /// Other builds: never called ([`Trainer::fault_due`] is `false`).

@@ -39,8 +39,9 @@ use crate::env::{EpisodeSummary, Outcome, StepResult};
 use crate::error::{Error, Result};
 use crate::experiment::{EvalPoint, evaluate, load_train_worlds, load_validation_worlds, write_policy};
 use crate::io::write_atomic;
-use crate::rl::ACTION_DIM;
+use crate::rl::dqn::{epsilon_greedy, sample_batch};
 use crate::rl::replay::{Batch, Transition};
+use crate::rl::{ACTION_DIM, DqnBatch, Learner};
 use crate::run_dir::{BEST_FILE, FINAL_EVAL_FILE};
 use crate::validate::Validate;
 use faults::Fault;
@@ -166,6 +167,9 @@ impl Trainer {
         let mut results: Vec<StepResult> = Vec::with_capacity(n);
         let mut finished: Vec<EpisodeSummary> = Vec::with_capacity(n);
         let mut batch = Batch::default();
+        let mut dqn_batch = DqnBatch::default();
+        // The DQN's action index per environment, as the replay buffer stores it.
+        let mut choices = vec![0.0f32; n];
         let mut interval = std::mem::take(&mut self.state.interval);
         let mut last_log = (Instant::now(), self.state.steps);
         let reason = loop {
@@ -185,10 +189,16 @@ impl Trainer {
                 let e = Error::Numerical(format!("observation value {} of environment {} is {}", k % d, k / d, obs[k]));
                 return Err(self.stopped(e));
             }
-            if self.state.steps < self.cfg.agent.warmup_steps as u64 {
+            let warmup = self.state.steps < self.cfg.agent.warmup_steps as u64;
+            if warmup && matches!(self.agent, Learner::Ddpg(_)) {
                 for a in actions.iter_mut() {
                     *a = self.state.explore_rng.random_range(-1.0f32..=1.0);
                 }
+            } else if matches!(self.agent, Learner::Dqn(_)) {
+                if self.fault_due(Fault::WeightsBeforeAct) {
+                    self.poison_weights();
+                }
+                self.choose_discrete(warmup, &obs, &mut choices, &mut actions)?;
             } else {
                 if self.fault_due(Fault::WeightsBeforeAct) {
                     self.poison_weights();
@@ -220,10 +230,15 @@ impl Trainer {
             }
             // Store.
             let next = self.envs.next_observations();
+            let discrete = matches!(self.agent, Learner::Dqn(_));
             for (i, r) in results.iter().enumerate() {
+                if let Some(p) = &mut self.priorities {
+                    p.push(self.replay.next_row());
+                }
+                let action = if discrete { &choices[i..i + 1] } else { &actions[i * ACTION_DIM..(i + 1) * ACTION_DIM] };
                 self.replay.push(&Transition {
                     obs: &obs[i * d..(i + 1) * d],
-                    action: &actions[i * ACTION_DIM..(i + 1) * ACTION_DIM],
+                    action,
                     reward: r.reward as f32,
                     next_obs: &next[i * d..(i + 1) * d],
                     terminated: r.terminated,
@@ -245,12 +260,42 @@ impl Trainer {
                 self.state.update_credit += n as f64 * tc.updates_per_step;
                 while self.state.update_credit >= 1.0 {
                     self.state.update_credit -= 1.0;
-                    self.replay.sample_into(&mut self.state.replay_rng, self.cfg.agent.batch_size, &mut batch)?;
-                    if self.fault_due(Fault::Loss) {
-                        batch.reward[0] = f32::NAN;
+                    let fault = self.fault_due(Fault::Loss);
+                    match &mut self.agent {
+                        Learner::Ddpg(agent) => {
+                            self.replay.sample_into(
+                                &mut self.state.replay_rng,
+                                self.cfg.agent.batch_size,
+                                &mut batch,
+                            )?;
+                            if fault {
+                                batch.reward[0] = f32::NAN;
+                            }
+                            let s = agent.update(&batch);
+                            let s = s.map_err(|e| self.stopped(e))?;
+                            interval.add(s.critic_loss, s.actor_loss, s.mean_q);
+                        }
+                        Learner::Dqn(dqn) => {
+                            let c = &self.cfg.agent;
+                            sample_batch(
+                                &self.replay,
+                                self.priorities.as_ref(),
+                                &mut self.state.replay_rng,
+                                c.batch_size,
+                                c.dqn.n_step,
+                                c.gamma,
+                                n,
+                                c.dqn.priority_beta_at(self.state.steps),
+                                &mut dqn_batch,
+                            )?;
+                            if fault {
+                                dqn_batch.reward[0] = f32::NAN;
+                            }
+                            let s = dqn.learn(&dqn_batch, self.priorities.as_mut());
+                            let s = s.map_err(|e| self.stopped(e))?;
+                            interval.add(s.loss, None, s.mean_q);
+                        }
                     }
-                    let s = self.agent.update(&batch).map_err(|e| self.stopped(e))?;
-                    interval.add(s.critic_loss, s.actor_loss, s.mean_q);
                 }
             }
             // Log.
@@ -259,7 +304,12 @@ impl Trainer {
                 let now = Instant::now();
                 let rate = (steps - last_log.1) as f64 / now.duration_since(last_log.0).as_secs_f64().max(1e-9);
                 last_log = (now, steps);
-                logs.interval(steps, self.agent.updates(), &interval, self.noise.std(), rate)?;
+                // The exploration column: the noise's std (DDPG) or epsilon (DQN).
+                let exploration = match &self.agent {
+                    Learner::Ddpg(_) => self.noise.std(),
+                    Learner::Dqn(_) => self.cfg.agent.dqn.epsilon(steps),
+                };
+                logs.interval(steps, self.agent.updates(), &interval, exploration, rate)?;
                 // On disk at once, so `tail -f train.csv` follows the run; rows past the last
                 // checkpoint are cut on resume, so this costs exactness nothing.
                 logs.flush()?;
@@ -333,6 +383,24 @@ impl Trainer {
             seconds: started.elapsed().as_secs_f64(),
             repairs: std::mem::take(&mut self.repairs),
         })
+    }
+}
+
+impl Trainer {
+    /// Epsilon-greedy over the DQN's action table (uniform during warm-up): a random action
+    /// with probability epsilon, else the greedy one; writes the indices to `choices` and
+    /// their (v, w) pairs to `actions`.
+    fn choose_discrete(&mut self, warmup: bool, obs: &[f32], choices: &mut [f32], actions: &mut [f32]) -> Result<()> {
+        let Learner::Dqn(dqn) = &self.agent else { return Ok(()) };
+        let n = choices.len();
+        let greedy = if warmup { vec![0; n] } else { dqn.greedy(obs, n).map_err(|e| self.stopped(e))? };
+        let epsilon = if warmup { 1.0 } else { self.cfg.agent.dqn.epsilon(self.state.steps) };
+        let k = self.cfg.agent.dqn.actions.len();
+        for (i, choice) in epsilon_greedy(&greedy, epsilon, k, &mut self.state.explore_rng).into_iter().enumerate() {
+            choices[i] = choice as f32;
+            actions[i * ACTION_DIM..(i + 1) * ACTION_DIM].copy_from_slice(&dqn.action_pair(choice));
+        }
+        Ok(())
     }
 }
 

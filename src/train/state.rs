@@ -19,10 +19,9 @@ use crate::experiment::{
     EvalCase, EvalPoint, config_from_bundle, config_to_toml, eval_scenarios, map_fingerprints, write_policy,
 };
 use crate::io::{Bundle, DirLock, remove_stale_temp_files, write_atomic};
-use crate::rl::ACTION_DIM;
-use crate::rl::ddpg::Agent;
 use crate::rl::noise::{ActionNoise, NoiseState};
 use crate::rl::replay::ReplayBuffer;
+use crate::rl::{ACTION_DIM, AgentConfig, Algorithm, Learner, Priorities};
 use crate::rng::{self, StreamRng};
 use crate::run_dir::{BEST_FILE, CHECKPOINT_FILE, CONFIG_FILE, LOGS};
 use crate::sim::lidar::Lidar;
@@ -112,6 +111,27 @@ fn first_difference(a: &toml::Value, b: &toml::Value, prefix: &str) -> Option<St
     }
 }
 
+/// Refuses to resume the checkpoint `bundle` (read from `path`) with `cfg` unless it was
+/// trained with the same config, up to the keys a resume may change; returns the notes on the
+/// adjusted ones.
+pub(super) fn check_resumable(bundle: &Bundle, cfg: &ExperimentConfig, path: &Path) -> Result<Vec<String>> {
+    let saved = config_from_bundle(bundle, path)?;
+    // Never skipped: a config that cannot be compared is a fault, not a match.
+    let as_value = |c: &ExperimentConfig| {
+        toml::Value::try_from(c).map_err(|e| Error::internal(format!("cannot compare configs for resume: {e}")))
+    };
+    let (saved_value, now_value) = (as_value(&saved)?, as_value(cfg)?);
+    if let Some(key) = first_difference(&saved_value, &now_value, "") {
+        return Err(Error::checkpoint(
+            path,
+            format!(
+                "was trained with a different `{key}` than the config given now; an exact resume needs the same config (only train.max_steps, train.max_episodes, the stop thresholds and, with a note, the scenario clearances and distances may change)"
+            ),
+        ));
+    }
+    Ok(adjusted_keys(&saved_value, &now_value))
+}
+
 /// The maps' fingerprints a checkpoint keeps: the training maps', then the validation maps'
 /// when they are configured apart (so runs without them keep their old fingerprints).
 fn fingerprints(cfg: &ExperimentConfig, worlds: &[Arc<World>], val_worlds: &[Arc<World>]) -> Vec<u32> {
@@ -122,11 +142,25 @@ fn fingerprints(cfg: &ExperimentConfig, worlds: &[Arc<World>], val_worlds: &[Arc
     f
 }
 
+/// Values a replay row's action takes: the actor's two, or the DQN's action index.
+fn replay_action_dim(agent: &AgentConfig) -> usize {
+    match agent.algorithm {
+        Algorithm::Ddpg => ACTION_DIM,
+        Algorithm::Dqn => 1,
+    }
+}
+
+/// Whether the run keeps replay priorities.
+fn uses_priorities(agent: &AgentConfig) -> bool {
+    agent.algorithm == Algorithm::Dqn && agent.dqn.prioritized
+}
+
 /// What a fresh and a resumed trainer are made of: the learner, its environments and state,
 /// and the fixed evaluation set.
 struct Parts {
-    agent: Agent,
+    agent: Learner,
     replay: ReplayBuffer,
+    priorities: Option<Priorities>,
     noise: ActionNoise,
     escape: Escape,
     envs: VecEnv,
@@ -139,8 +173,10 @@ pub(super) struct Trainer {
     pub(super) cfg: ExperimentConfig,
     /// The worlds `best.bin` is picked on (the training maps when none are configured).
     pub(super) val_worlds: Vec<Arc<World>>,
-    pub(super) agent: Agent,
+    pub(super) agent: Learner,
     pub(super) replay: ReplayBuffer,
+    /// Prioritized replay's priorities (DQN with `agent.dqn.prioritized`), one per replay row.
+    pub(super) priorities: Option<Priorities>,
     pub(super) noise: ActionNoise,
     pub(super) escape: Escape,
     pub(super) envs: VecEnv,
@@ -172,8 +208,9 @@ impl Trainer {
         }
         let seed = cfg.seed;
         let obs_dim = crate::env::obs_dim(cfg.lidar.beams);
-        let agent = Agent::new(obs_dim, &cfg.agent, rng::derive_seed(seed, "agent", 0))?;
-        let replay = ReplayBuffer::new(cfg.agent.buffer_capacity, obs_dim, ACTION_DIM)?;
+        let agent = Learner::new(obs_dim, &cfg.agent, rng::derive_seed(seed, "agent", 0))?;
+        let replay = ReplayBuffer::new(cfg.agent.buffer_capacity, obs_dim, replay_action_dim(&cfg.agent))?;
+        let priorities = uses_priorities(&cfg.agent).then(|| Priorities::new(cfg.agent.buffer_capacity));
         let noise = ActionNoise::new(&cfg.agent.noise, cfg.train.n_envs, ACTION_DIM);
         let envs = Self::make_envs(&cfg, &worlds)?;
         let escape = Escape::new(&cfg.train.escape, &envs.positions());
@@ -207,7 +244,7 @@ impl Trainer {
         for log in LOGS {
             write_atomic(&out.join(log.name), format!("{}\n", log.header()).as_bytes())?;
         }
-        let parts = Parts { agent, replay, noise, escape, envs, state, eval_set };
+        let parts = Parts { agent, replay, priorities, noise, escape, envs, state, eval_set };
         Ok(Self::assemble(cfg, val_worlds, parts, out, Vec::new(), lock))
     }
 
@@ -220,12 +257,13 @@ impl Trainer {
         repairs: Vec<String>,
         lock: DirLock,
     ) -> Self {
-        let Parts { agent, replay, noise, escape, envs, state, eval_set } = parts;
+        let Parts { agent, replay, priorities, noise, escape, envs, state, eval_set } = parts;
         Self {
             cfg,
             val_worlds,
             agent,
             replay,
+            priorities,
             noise,
             escape,
             envs,
@@ -264,23 +302,9 @@ impl Trainer {
         // checkpoint they would have replaced is intact.
         remove_stale_temp_files(out);
         let bundle = Bundle::read(&path)?;
-        let saved = config_from_bundle(&bundle, &path)?;
-        // Never skipped: a config that cannot be compared is a fault, not a match.
-        let as_value = |c: &ExperimentConfig| {
-            toml::Value::try_from(c).map_err(|e| Error::internal(format!("cannot compare configs for resume: {e}")))
-        };
-        let (saved_value, now_value) = (as_value(&saved)?, as_value(&cfg)?);
-        let adjusted = adjusted_keys(&saved_value, &now_value);
-        if let Some(key) = first_difference(&saved_value, &now_value, "") {
-            return Err(Error::checkpoint(
-                &path,
-                format!(
-                    "was trained with a different `{key}` than the config given now; an exact resume needs the same config (only train.max_steps, train.max_episodes, the stop thresholds and, with a note, the scenario clearances and distances may change)"
-                ),
-            ));
-        }
+        let adjusted = check_resumable(&bundle, &cfg, &path)?;
         let obs_dim = crate::env::obs_dim(cfg.lidar.beams);
-        let agent = Agent::load_parts(obs_dim, &cfg.agent, &bundle, &path)?;
+        let agent = Learner::load_parts(obs_dim, &cfg.agent, &bundle, &path)?;
         let state_bytes = bundle.require("train.state", &path)?;
         if let Some(v) = crate::io::json_u64(state_bytes, "version")
             && v != u64::from(TRAIN_STATE_VERSION)
@@ -301,7 +325,7 @@ impl Trainer {
         let replay = match bundle.get("train.replay") {
             Some(bytes) => {
                 let replay = ReplayBuffer::from_bytes(bytes, &path)?;
-                let want = (cfg.agent.buffer_capacity, obs_dim, ACTION_DIM);
+                let want = (cfg.agent.buffer_capacity, obs_dim, replay_action_dim(&cfg.agent));
                 let got = (replay.capacity(), replay.obs_dim(), replay.action_dim());
                 if got != want {
                     return Err(Error::checkpoint(
@@ -321,6 +345,16 @@ impl Trainer {
                 ));
             }
         };
+        let priorities = match (uses_priorities(&cfg.agent), bundle.get("train.priorities")) {
+            (false, _) => None,
+            (true, Some(bytes)) => Some(Priorities::from_bytes(bytes, cfg.agent.buffer_capacity, &path)?),
+            (true, None) => {
+                return Err(Error::checkpoint(
+                    &path,
+                    "holds no `train.priorities` part for its prioritized replay, so training cannot resume exactly; start a new run",
+                ));
+            }
+        };
         let noise = ActionNoise::from_state(&cfg.agent.noise, state.noise.clone(), cfg.train.n_envs, ACTION_DIM)
             .ok_or_else(|| Error::checkpoint(&path, "the saved exploration noise does not match train.n_envs"))?;
         let mut envs = Self::make_envs(&cfg, &worlds)?;
@@ -335,7 +369,7 @@ impl Trainer {
         let eval_set = eval_scenarios(&cfg, &val_worlds)?;
         let mut repairs = adjusted;
         repairs.extend(truncate_logs(out, state.steps)?);
-        let parts = Parts { agent, replay, noise, escape, envs, state, eval_set };
+        let parts = Parts { agent, replay, priorities, noise, escape, envs, state, eval_set };
         Ok(Self::assemble(cfg, val_worlds, parts, out, repairs, lock))
     }
 
@@ -352,6 +386,9 @@ impl Trainer {
         bundle.insert("train.config", config_to_toml(&self.cfg)?.into_bytes());
         if self.cfg.train.save_replay {
             bundle.insert("train.replay", self.replay.to_bytes());
+            if let Some(p) = &self.priorities {
+                bundle.insert("train.priorities", p.to_bytes());
+            }
         }
         bundle.write(&self.out.join(CHECKPOINT_FILE))
     }

@@ -1,0 +1,226 @@
+//! The DQN family through the trainer, `eval` and the checkpoint checks: it learns, resumes bit
+//! for bit with prioritized replay and n-step returns, and damaged or mismatched files are
+//! refused like DDPG's.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use prm_ddpg::config::ExperimentConfig;
+use prm_ddpg::env::{outcome_rates, rollout_scenarios};
+use prm_ddpg::experiment::{eval_scenarios, load_policy, load_train_worlds, make_env};
+use prm_ddpg::io::Bundle;
+use prm_ddpg::rl::{Algorithm, Learner};
+use prm_ddpg::train::{RunOptions, train};
+use rand::{Rng, SeedableRng};
+
+mod common;
+
+use common::{experiment, fails_with, succeeds};
+
+/// D3QN with every option that keeps state across updates: prioritized replay, 3-step
+/// returns, hard target copies, epsilon decaying within the run.
+const D3QN: &str = "[agent.dqn]\ndouble = true\ndueling = true\nn_step = 3\nprioritized = true\n\
+                    epsilon_decay_steps = 800\ntarget_update_interval = 50\npriority_beta_steps = 1000\n";
+
+fn small_dqn(extra: &str) -> String {
+    common::small_experiment(&["train.eval_interval = 600", "train.eval_scenarios = 8"])
+        .replace("[agent]\n", "[agent]\nalgorithm = \"dqn\"\n")
+        + extra
+}
+
+fn run(cfg_path: &Path, out: &Path, resume: bool, max_steps: Option<u64>) -> prm_ddpg::train::TrainSummary {
+    let mut cfg = ExperimentConfig::load(cfg_path).unwrap();
+    if let Some(m) = max_steps {
+        cfg.train.max_steps = m;
+    }
+    train(cfg, cfg_path, &RunOptions { out: out.to_path_buf(), resume, quiet: true, stop: None }).unwrap()
+}
+
+/// Every part of a checkpoint except the config copy (whose max_steps may differ).
+fn parts(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let b = Bundle::read(&dir.join("checkpoint.bin")).unwrap();
+    let mut names: Vec<String> = b.names().into_iter().map(String::from).filter(|n| n != "train.config").collect();
+    names.sort();
+    names.into_iter().map(|n| (n.clone(), b.get(&n).unwrap().to_vec())).collect()
+}
+
+#[test]
+fn d3qn_resumes_bit_for_bit_and_runs_reproduce() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = experiment(dir.path(), &small_dqn(D3QN));
+    let (a, b, c) = (dir.path().join("a"), dir.path().join("b"), dir.path().join("c"));
+    run(&cfg, &a, false, None);
+    assert_eq!(run(&cfg, &b, false, Some(600)).steps, 600);
+    assert_eq!(run(&cfg, &b, true, None).steps, 1200);
+    let (pa, pb) = (parts(&a), parts(&b));
+    let names: Vec<&str> = pa.iter().map(|p| p.0.as_str()).collect();
+    for part in ["dqn.meta", "dqn.q", "dqn.q_target", "dqn.optim", "train.priorities", "train.replay"] {
+        assert!(names.contains(&part), "no part {part} in {names:?}");
+    }
+    assert!(!names.contains(&"agent.actor"), "a DQN checkpoint holds no actor: {names:?}");
+    assert_eq!(names, pb.iter().map(|p| p.0.as_str()).collect::<Vec<_>>());
+    for ((name, x), (_, y)) in pa.iter().zip(&pb) {
+        assert!(x == y, "part {name} differs between the straight run and the resumed one");
+    }
+    for log in ["episodes.csv", "eval.csv"] {
+        assert_eq!(std::fs::read_to_string(a.join(log)).unwrap(), std::fs::read_to_string(b.join(log)).unwrap());
+    }
+    run(&cfg, &c, false, None);
+    assert_eq!(std::fs::read(a.join("checkpoint.bin")).unwrap(), std::fs::read(c.join("checkpoint.bin")).unwrap());
+    // The options took part: plain DQN trains other weights from the same seed.
+    let plain = experiment(&subdir(dir.path(), "plain-cfg"), &small_dqn(""));
+    let d = dir.path().join("d");
+    run(&plain, &d, false, None);
+    let q = |p: &[(String, Vec<u8>)]| p.iter().find(|x| x.0 == "dqn.q").unwrap().1.clone();
+    assert_ne!(q(&pa), q(&parts(&d)));
+    // The policy file is a DQN policy that drives.
+    let (learner, cfg) = load_policy(&a.join("best.bin")).unwrap();
+    assert_eq!((learner.algorithm(), cfg.agent.algorithm), (Algorithm::Dqn, Algorithm::Dqn));
+    let actions = learner.act(&[0.0; 11], 1).unwrap();
+    assert!(cfg.agent.dqn.actions.iter().any(|p| p[0] as f32 == actions[0] && p[1] as f32 == actions[1]));
+}
+
+/// `dir/name`, created.
+fn subdir(dir: &Path, name: &str) -> std::path::PathBuf {
+    let d = dir.join(name);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn dqn_learns_to_beat_a_random_policy_on_an_open_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let body = r#"
+seed = 7
+[map]
+train = ["open.toml"]
+[scenario]
+min_distance = 1.0
+max_distance = 4.0
+[env]
+max_steps = 200
+[reward]
+progress = 20.0
+[agent]
+algorithm = "dqn"
+buffer_capacity = 50000
+warmup_steps = 2000
+[agent.dqn]
+epsilon_decay_steps = 8000
+[train]
+n_envs = 8
+max_steps = 16000
+learning_starts = 2000
+eval_interval = 0
+eval_scenarios = 50
+"#;
+    let cfg_path = experiment(dir.path(), body);
+    let out = dir.path().join("run");
+    let trained = run(&cfg_path, &out, false, None).last_eval.unwrap().success;
+    let cfg = ExperimentConfig::load(&cfg_path).unwrap();
+    let worlds = load_train_worlds(&cfg, &cfg_path).unwrap();
+    let scenarios: Vec<_> = eval_scenarios(&cfg, &worlds).unwrap().into_iter().map(|c| c.scenario).collect();
+    // Uniformly random actions of the same table on the same scenarios.
+    let table = cfg.agent.dqn.actions.clone();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let rollouts = rollout_scenarios(
+        &make_env(&cfg, Arc::clone(&worlds[0])).unwrap(),
+        &scenarios,
+        cfg.env.max_steps,
+        false,
+        |_, n| {
+            Ok((0..n)
+                .flat_map(|_| {
+                    let a = table[rng.random_range(0..table.len())];
+                    [a[0] as f32, a[1] as f32]
+                })
+                .collect())
+        },
+    )
+    .unwrap();
+    let random = outcome_rates(&rollouts).0;
+    // Reloaded from the checkpoint, the policy gives the same figure.
+    let bundle = Bundle::read(&out.join("checkpoint.bin")).unwrap();
+    let learner = Learner::load_parts(11, &cfg.agent, &bundle, &out).unwrap();
+    let cases = eval_scenarios(&cfg, &worlds).unwrap();
+    let reloaded = prm_ddpg::experiment::evaluate(&learner, &cfg, &worlds, &cases, 0).unwrap().success;
+    assert_eq!(reloaded, trained);
+    assert!(trained >= 0.6 && trained >= random + 0.4, "trained {trained} vs random {random}");
+}
+
+#[test]
+fn dqn_files_that_are_damaged_or_of_the_other_kind_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = experiment(dir.path(), &small_dqn(D3QN));
+    let out = dir.path().join("run");
+    run(&cfg, &out, false, Some(400));
+    let ckpt = out.join("checkpoint.bin");
+    let good = std::fs::read(&ckpt).unwrap();
+    // A flipped byte inside the Q-network's part is named.
+    let bundle = Bundle::read(&ckpt).unwrap();
+    let q = bundle.get("dqn.q").unwrap().to_vec();
+    let at = good.windows(q.len()).position(|w| w == q.as_slice()).unwrap() + q.len() / 2;
+    let mut bad = good.clone();
+    bad[at] ^= 0x10;
+    std::fs::write(&ckpt, &bad).unwrap();
+    let mut c = ExperimentConfig::load(&cfg).unwrap();
+    let e = train(c.clone(), &cfg, &RunOptions { out: out.clone(), resume: true, quiet: true, stop: None })
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("checkpoint.bin") && e.contains("dqn.q"), "{e}");
+    std::fs::write(&ckpt, &good).unwrap();
+    // Truncated.
+    std::fs::write(&ckpt, &good[..good.len() / 2]).unwrap();
+    let e = train(c.clone(), &cfg, &RunOptions { out: out.clone(), resume: true, quiet: true, stop: None })
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("checkpoint.bin") && e.contains("truncated"), "{e}");
+    std::fs::write(&ckpt, &good).unwrap();
+    // A config of the other algorithm.
+    c.agent.algorithm = Algorithm::Ddpg;
+    let e = train(c, &cfg, &RunOptions { out: out.clone(), resume: true, quiet: true, stop: None })
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("agent.algorithm"), "{e}");
+    // Loading the parts with the other kind's config says what the file holds.
+    let ddpg_cfg = prm_ddpg::rl::AgentConfig::default();
+    let e = Learner::load_parts(11, &ddpg_cfg, &bundle, &ckpt).unwrap_err().to_string();
+    assert!(e.contains("DQN-family") && e.contains("checkpoint.bin"), "{e}");
+    assert_eq!(std::fs::read(&ckpt).unwrap(), good, "a refused resume changed the checkpoint");
+    // Escape exploration has no discrete actions: refused up front, naming the key.
+    let esc = experiment(&subdir(dir.path(), "esc"), &(small_dqn("") + "[train.escape]\nwindow = 20\n"));
+    let e = ExperimentConfig::load(&esc).unwrap_err().to_string();
+    assert!(e.contains("esc/exp.toml"), "{e}");
+    assert!(e.contains("train.escape.window") && e.contains("dqn"), "{e}");
+}
+
+#[test]
+fn eval_drives_a_dqn_policy_as_prm_dqn_and_refuses_mixed_methods() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = experiment(dir.path(), &small_dqn(""));
+    let out = dir.path().join("run");
+    run(&cfg, &out, false, Some(400));
+    let map = common::write(
+        dir.path(),
+        "box.toml",
+        "name = \"box\"\nwidth = 10.0\nheight = 10.0\nstart = [2.0, 2.0]\ngoal = [8.0, 8.0]\n",
+    );
+    let ev = dir.path().join("ev");
+    let (run_dir, ev_dir) = (out.to_string_lossy().into_owned(), ev.to_string_lossy().into_owned());
+    succeeds(&["eval", "--checkpoint", &run_dir, "--map", &map, "--runs", "1", "--out", &ev_dir, "--no-figures"]);
+    let table = std::fs::read_to_string(ev.join("table.md")).unwrap();
+    assert!(table.contains("| PRM-DQN |") && table.contains("| DQN |"), "{table}");
+    assert!(!table.contains("PRM-DDPG"), "{table}");
+    let results = std::fs::read_to_string(ev.join("results.json")).unwrap();
+    assert!(results.contains("\"prm-dqn\""), "the records name the method prm-dqn");
+    fails_with(
+        &["eval", "--checkpoint", &run_dir, "--map", &map, "--methods", "prm-ddpg-shield", "--out", &ev_dir],
+        &["prm-ddpg-shield", "DQN-family", "prm-dqn"],
+    );
+    fails_with(
+        &["eval", "--checkpoint", "checkpoints/ddpg-fe", "--map", &map, "--methods", "prm-dqn", "--out", &ev_dir],
+        &["--methods prm-dqn", "DDPG policy", "prm-ddpg"],
+    );
+    let onnx = dir.path().join("q.onnx").to_string_lossy().into_owned();
+    fails_with(&["export", "--checkpoint", &run_dir, "--format", "onnx", "--out", &onnx], &["DQN-family", "export"]);
+}
