@@ -97,7 +97,7 @@ fn dqn_update(c: &mut Criterion) {
     let plain = AgentConfig { algorithm: Algorithm::Dqn, ..AgentConfig::default() };
     let mut rng = ChaCha8Rng::seed_from_u64(4);
     let buf = discrete_buffer(&mut rng, plain.dqn.actions.len());
-    let mut agent = DqnAgent::new(OBS, &plain, 0).expect("valid agent");
+    let mut agent = DqnAgent::new(OBS, plain.dqn.actions.len(), &plain, 0).expect("valid agent");
     let batches: Vec<DqnBatch> = (0..16)
         .map(|_| {
             let mut b = DqnBatch::default();
@@ -114,7 +114,7 @@ fn dqn_update(c: &mut Criterion) {
     });
     let dqn = DqnConfig { double: true, dueling: true, n_step: 3, prioritized: true, ..DqnConfig::default() };
     let d3qn = AgentConfig { dqn, ..plain.clone() };
-    let mut agent = DqnAgent::new(OBS, &d3qn, 0).expect("valid agent");
+    let mut agent = DqnAgent::new(OBS, d3qn.dqn.actions.len(), &d3qn, 0).expect("valid agent");
     let mut priorities = Priorities::new(buf.capacity());
     for row in 0..buf.len() {
         priorities.push(row);

@@ -264,7 +264,7 @@ pub fn load_policy_at(path: &Path) -> Result<(Learner, ExperimentConfig, Option<
 
 fn load_from_bundle(bundle: &Bundle, path: &Path) -> Result<(Learner, ExperimentConfig)> {
     let cfg = config_from_bundle(bundle, path)?;
-    let agent = Learner::load_parts(crate::env::obs_dim(cfg.lidar.beams), &cfg.agent, bundle, path)?;
+    let agent = Learner::load_parts(cfg.obs_dim(), cfg.discrete_actions(), &cfg.agent, bundle, path)?;
     Ok((agent, cfg))
 }
 

@@ -141,7 +141,7 @@ eval_scenarios = 50
     let random = outcome_rates(&rollouts).0;
     // Reloaded from the checkpoint, the policy gives the same figure.
     let bundle = Bundle::read(&out.join("checkpoint.bin")).unwrap();
-    let learner = Learner::load_parts(11, &cfg.agent, &bundle, &out).unwrap();
+    let learner = Learner::load_parts(11, 7, &cfg.agent, &bundle, &out).unwrap();
     let cases = eval_scenarios(&cfg, &worlds).unwrap();
     let reloaded = prm_ddpg::experiment::evaluate(&learner, &cfg, &worlds, &cases, 0).unwrap().success;
     assert_eq!(reloaded, trained);
@@ -184,7 +184,7 @@ fn dqn_files_that_are_damaged_or_of_the_other_kind_are_refused() {
     assert!(e.contains("agent.algorithm"), "{e}");
     // Loading the parts with the other kind's config says what the file holds.
     let ddpg_cfg = prm_ddpg::rl::AgentConfig::default();
-    let e = Learner::load_parts(11, &ddpg_cfg, &bundle, &ckpt).unwrap_err().to_string();
+    let e = Learner::load_parts(11, 7, &ddpg_cfg, &bundle, &ckpt).unwrap_err().to_string();
     assert!(e.contains("DQN-family") && e.contains("checkpoint.bin"), "{e}");
     assert_eq!(std::fs::read(&ckpt).unwrap(), good, "a refused resume changed the checkpoint");
     // Escape exploration has no discrete actions: refused up front, naming the key.
@@ -223,4 +223,111 @@ fn eval_drives_a_dqn_policy_as_prm_dqn_and_refuses_mixed_methods() {
     );
     let onnx = dir.path().join("q.onnx").to_string_lossy().into_owned();
     fails_with(&["export", "--checkpoint", &run_dir, "--format", "onnx", "--out", &onnx], &["DQN-family", "export"]);
+}
+
+/// The grid task with every stateful option (prioritized replay, 3-step returns) on an open
+/// map: `task = "grid"` trains, resumes bit for bit, and its policy plans with
+/// `plan --planner dqn`, which refuses a navigation policy.
+fn grid_experiment(extra: &str) -> String {
+    format!(
+        r#"task = "grid"
+seed = 3
+[map]
+train = ["open.toml"]
+[planner]
+margin = 0.0
+[scenario]
+min_distance = 1.0
+max_distance = 8.0
+[grid]
+resolution = 0.5
+patch = 5
+max_steps = 60
+[agent]
+algorithm = "dqn"
+batch_size = 64
+buffer_capacity = 50000
+warmup_steps = 1000
+[agent.dqn]
+epsilon_decay_steps = 6000
+target_update_interval = 200
+{extra}
+[train]
+n_envs = 8
+max_steps = 16000
+learning_starts = 1000
+log_interval = 2000
+eval_interval = 4000
+eval_scenarios = 40
+checkpoint_interval = 4000
+"#
+    )
+}
+
+#[test]
+fn the_grid_task_trains_resumes_exactly_and_plans_with_its_policy() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = experiment(dir.path(), &grid_experiment("double = true\ndueling = true\nn_step = 3\nprioritized = true"));
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let full = run(&cfg, &a, false, None);
+    assert_eq!(run(&cfg, &b, false, Some(8000)).steps, 8000);
+    assert_eq!(run(&cfg, &b, true, None).steps, 16000);
+    let (pa, pb) = (parts(&a), parts(&b));
+    let names: Vec<&str> = pa.iter().map(|p| p.0.as_str()).collect();
+    assert!(names.contains(&"grid.state") && names.contains(&"train.priorities"), "{names:?}");
+    for ((name, x), (_, y)) in pa.iter().zip(&pb) {
+        assert!(x == y, "part {name} differs between the straight run and the resumed one");
+    }
+    assert_eq!(
+        std::fs::read_to_string(a.join("eval.csv")).unwrap(),
+        std::fs::read_to_string(b.join("eval.csv")).unwrap()
+    );
+    // It learnt: the greedy walk reaches most validation goals on an open grid.
+    let success = full.last_eval.unwrap().success;
+    assert!(success >= 0.8, "validation success {success}");
+    // And plans with `plan`, start to goal on the grid's cells.
+    std::fs::write(
+        dir.path().join("q.toml"),
+        "name = \"q\"\nwidth = 10.0\nheight = 10.0\nstart = [1.0, 1.0]\ngoal = [7.5, 6.0]\n",
+    )
+    .unwrap();
+    let (map, run_dir) = (dir.path().join("q.toml"), a.to_string_lossy().into_owned());
+    let map = map.to_string_lossy().into_owned();
+    let json = dir.path().join("p.json").to_string_lossy().into_owned();
+    let out = succeeds(&[
+        "plan",
+        "--map",
+        &map,
+        "--planner",
+        "dqn",
+        "--checkpoint",
+        &run_dir,
+        "--radius",
+        "0.2",
+        "--json",
+        &json,
+    ]);
+    assert!(out.contains("dqn solved"), "{out}");
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("p.json")).unwrap()).unwrap();
+    let len = doc["metrics"]["length"].as_f64().unwrap();
+    // The 8-connected grid's shortest path is 5 sqrt 2 + 1.5 = 8.57 m (the links to the query's
+    // points aside): a path of cells is at least that long, and a learnt one not much longer.
+    assert!((8.0..=1.5 * 8.57).contains(&len), "path length {len} against 8.57 m on the grid");
+    fails_with(&["plan", "--map", &map, "--planner", "dqn"], &["--checkpoint"]);
+    fails_with(
+        &["plan", "--map", &map, "--planner", "dqn", "--checkpoint", "checkpoints/ddpg-fe"],
+        &["navigation task", "task = \"grid\""],
+    );
+    fails_with(
+        &["plan", "--map", &map, "--planner", "astar", "--checkpoint", &run_dir],
+        &["--checkpoint is for --planner dqn"],
+    );
+    // A grid task with DDPG is refused by key.
+    let bad = experiment(
+        &subdir(dir.path(), "bad"),
+        &grid_experiment("").replace("algorithm = \"dqn\"", "algorithm = \"ddpg\""),
+    );
+    let e = ExperimentConfig::load(&bad).unwrap_err().to_string();
+    assert!(e.contains("task") && e.contains("agent.algorithm"), "{e}");
 }

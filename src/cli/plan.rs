@@ -7,11 +7,16 @@ use clap::Args;
 use rand::SeedableRng;
 use serde::Serialize;
 
+use crate::config::Task;
 use crate::drive::{Drive, DriveLimits, PursuitConfig, pursue};
+use crate::env::GridTaskConfig;
+use crate::env::grid_task::plan_with_policy;
 use crate::error::{Error, Result};
 use crate::eval::MAX_RUNS;
+use crate::experiment::{load_policy, resolve_policy};
 use crate::planning::{PathMetrics, PlanStatus, Planned, PlannerConfig, PlannerKind, plan_once};
 use crate::plot::{Layer, Rgb, Scene, render};
+use crate::rl::Learner;
 use crate::sim::geometry::{Point, Real};
 use crate::sim::maps::load_map;
 use crate::sim::robot::{DiffDrive, Pose, RobotConfig};
@@ -27,9 +32,13 @@ pub struct PlanArgs {
     /// Map file (.toml, ROS .yaml or Gazebo .world) or built-in name (fe, se).
     #[arg(long)]
     pub map: String,
-    /// Planner: prm, rrt, astar, reference, ga (genetic algorithm) or aco (ant colony).
+    /// Planner: prm, rrt, astar, reference, ga (genetic algorithm), aco (ant colony), or dqn
+    /// (a trained grid policy, with --checkpoint).
     #[arg(long)]
     pub planner: PlannerKind,
+    /// With --planner dqn: the run directory or policy file of `train` with task = "grid".
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
     /// Start x,y in metres (default: the map's start).
     #[arg(long)]
     pub start: Option<String>,
@@ -153,6 +162,33 @@ fn failure(status: PlanStatus) -> &'static str {
     }
 }
 
+/// The grid policy and its task settings that `--planner dqn --checkpoint` names, or `None`
+/// for the other planners.
+fn grid_policy(args: &PlanArgs) -> Result<Option<(crate::rl::DqnAgent, GridTaskConfig)>> {
+    match (args.planner, &args.checkpoint) {
+        (PlannerKind::Dqn, Some(path)) => {
+            let file = resolve_policy(path)?;
+            let (learner, cfg) = load_policy(&file)?;
+            match (learner, cfg.task) {
+                (Learner::Dqn(agent), Task::Grid) => Ok(Some((agent, cfg.grid))),
+                _ => Err(Error::Usage(format!(
+                    "--checkpoint {}: holds a policy of the navigation task; --planner dqn needs one trained with \
+                     task = \"grid\" (configs/dqn-grid.toml); drive navigation policies with `eval`",
+                    file.display()
+                ))),
+            }
+        }
+        (PlannerKind::Dqn, None) => Err(Error::Usage(
+            "--planner dqn plans with a trained grid policy: pass --checkpoint DIR (a run of configs/dqn-grid.toml)"
+                .into(),
+        )),
+        (_, Some(_)) => {
+            Err(Error::Usage(format!("--checkpoint is for --planner dqn; {} needs no policy", args.planner)))
+        }
+        (_, None) => Ok(None),
+    }
+}
+
 /// Runs `plan`.
 pub fn run(args: PlanArgs) -> Result<()> {
     if !(args.radius.is_finite() && args.radius > 0.0) {
@@ -176,19 +212,26 @@ pub fn run(args: PlanArgs) -> Result<()> {
     let start = query_point("--start", args.start.as_deref(), map.start, world, args.radius, margin)?;
     let goal = query_point("--goal", args.goal.as_deref(), map.goal, world, args.radius, margin)?;
     let robot = DiffDrive::new(RobotConfig { radius: args.radius, ..RobotConfig::default() });
+    let policy = grid_policy(&args)?;
 
     let mut runs = Vec::with_capacity(args.runs);
     for k in 0..args.runs {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed.wrapping_add(k as u64));
-        let planned = plan_once(
-            args.planner,
-            world,
-            config.planning_radius(args.planner, args.radius),
-            &config,
-            &start,
-            &goal,
-            &mut rng,
-        )?;
+        let radius = config.planning_radius(args.planner, args.radius);
+        let mut planned = match &policy {
+            Some((agent, grid)) => Planned {
+                kind: PlannerKind::Dqn,
+                plan: plan_with_policy(agent, world, radius, grid, &start, &goal)?,
+                raw_length: None,
+                setup_time_s: 0.0,
+                graph: Vec::new(),
+                nodes: Vec::new(),
+            },
+            None => plan_once(args.planner, world, radius, &config, &start, &goal, &mut rng)?,
+        };
+        if policy.is_some() {
+            planned.raw_length = planned.plan.path.as_ref().map(crate::planning::Path::length);
+        }
         let metrics =
             planned.plan.path.as_ref().map(|p| p.metrics(world, &config.corners, Some(planned.total_time_s())));
         let drive = match (&planned.plan.path, args.drive) {

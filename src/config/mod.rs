@@ -101,6 +101,26 @@ pub struct ExperimentConfig {
     pub shield: ShieldConfig,
 }
 
+impl ExperimentConfig {
+    /// Actions of a DQN-family agent: `agent.dqn.actions` for the navigation task, the 8
+    /// moves of the grid task.
+    pub fn discrete_actions(&self) -> usize {
+        match self.task {
+            Task::Navigation => self.agent.dqn.actions.len(),
+            Task::Grid => crate::env::grid_task::GRID_ACTIONS,
+        }
+    }
+
+    /// Length of the agent's observation: the lidar observation of the navigation task, or
+    /// the grid task's patch and goal.
+    pub fn obs_dim(&self) -> usize {
+        match self.task {
+            Task::Navigation => crate::env::obs_dim(self.lidar.beams),
+            Task::Grid => self.grid.obs_dim(),
+        }
+    }
+}
+
 impl Validate for ExperimentConfig {
     fn validate(&self) -> Result<(), FieldError> {
         self.map.validate_for(self.robot.radius)?;
@@ -153,7 +173,7 @@ impl Validate for ExperimentConfig {
                  train.escape.window = 0 with agent.algorithm = \"dqn\" (epsilon-greedy explores instead)",
             ));
         }
-        let obs_dim = crate::env::obs_dim(self.lidar.beams);
+        let obs_dim = self.obs_dim();
         let replay_bytes = replay_bytes(self.agent.buffer_capacity, obs_dim, ACTION_DIM).unwrap_or(u64::MAX);
         if replay_bytes > MAX_REPLAY_BYTES {
             return Err(FieldError::new(

@@ -3,18 +3,26 @@
 //! occupancy grid (obstacles inflated by the robot radius and the planners' margin) from a start
 //! cell to a goal cell, so its path compares with A*, GA and ACO on the same grid.
 //!
-//! - **Observation** (`patch^2 + 3` values): the `patch x patch` cells around the agent (1 where
-//!   a move may end, -1 blocked or off the map), the unit vector to the goal, and the straight
-//!   distance to it scaled to [-1, 1] by `distance_scale`.
+//! - **Observation** (`patch^2 + 7` values): the `patch x patch` cells around the agent (1 where
+//!   a move may end, -1 blocked or off the map), the unit vector to the goal, the straight
+//!   distance to it scaled to [-1, 1] by `distance_scale`, and the agent's and the goal's
+//!   positions in the map frame scaled to [-1, 1] by the map's size (the grid DQN planners of
+//!   [13] and [14] know the cell and the goal they plan between; with a local view alone, a
+//!   greedy walk behind an obstacle cannot tell which way round is shorter, measured: 15%
+//!   validation success after 130,000 steps on FE and SE).
 //! - **Actions**: the 8 king moves (A*'s first 8 moves). A move that is not a free move of the
-//!   grid ends the episode as a collision.
+//!   grid leaves the agent where it was, with the collision penalty (or ends the episode as a
+//!   collision with `blocked_ends`: measured worse, since every exploratory move into a wall
+//!   then ends a long episode before its goal is ever reached).
 //! - **Reward**: `progress` per metre of progress along the grid's shortest path to the goal
 //!   (the geodesic distance field of the goal, so walls are no trap), minus `step_penalty` per
 //!   metre moved, `goal_bonus` on reaching the goal cell, `-collision_penalty` on a blocked move;
 //!   episodes are cut (truncated, not terminated) after `max_steps` moves.
 //!
 //! Episodes start and end on free cells whose grid distance lies within
-//! `scenario.min_distance..=scenario.max_distance`. [`GridMap`] is the grid, [`GridEpisode`] one
+//! `scenario.min_distance..=scenario.max_distance`; with `goals` set, every episode on a map
+//! ends at that map's goal (one task a map, as [13] and [14] learn it) and only the start is
+//! drawn. [`GridMap`] is the grid, [`GridEpisode`] one
 //! environment's state (what a checkpoint saves), and [`plan_with_policy`] the planner the
 //! trained agent becomes: a greedy walk from the start to the goal.
 
@@ -53,10 +61,17 @@ pub struct GridTaskConfig {
     pub step_penalty: Real,
     /// Reward for reaching the goal cell (default 10).
     pub goal_bonus: Real,
-    /// Penalty for a blocked move (default 10).
+    /// Penalty for a blocked move (default 1 while blocked moves only bump, 10 when they end
+    /// the episode).
     pub collision_penalty: Real,
+    /// Whether a blocked move ends the episode as a collision (default false: the agent stays
+    /// in its cell).
+    pub blocked_ends: bool,
     /// Straight goal distance that reads as the largest observation, metres (default 20).
     pub distance_scale: Real,
+    /// One goal `[x, y]` (metres) per training map, in `map.train`'s order, or empty (the
+    /// default) for a random goal every episode. Validation cases then end at these goals too.
+    pub goals: Vec<[Real; 2]>,
 }
 
 impl Default for GridTaskConfig {
@@ -68,8 +83,10 @@ impl Default for GridTaskConfig {
             progress: 1.0,
             step_penalty: 0.1,
             goal_bonus: 10.0,
-            collision_penalty: 10.0,
+            collision_penalty: 1.0,
+            blocked_ends: false,
             distance_scale: 20.0,
+            goals: Vec::new(),
         }
     }
 }
@@ -90,14 +107,20 @@ impl Validate for GridTaskConfig {
         ] {
             validate::in_range(key, v, 0.0, 1e6)?;
         }
-        validate::in_range("grid.distance_scale", self.distance_scale, 1e-3, 1e6)
+        validate::in_range("grid.distance_scale", self.distance_scale, 1e-3, 1e6)?;
+        for (i, g) in self.goals.iter().enumerate() {
+            for (k, v) in g.iter().enumerate() {
+                validate::in_range(&format!("grid.goals[{i}][{k}]"), *v, -1e6, 1e6)?;
+            }
+        }
+        Ok(())
     }
 }
 
 impl GridTaskConfig {
     /// Observation length.
     pub fn obs_dim(&self) -> usize {
-        self.patch * self.patch + 3
+        self.patch * self.patch + 7
     }
 }
 
@@ -132,6 +155,18 @@ impl GridMap {
     /// Cells in the grid.
     pub fn cells(&self) -> usize {
         self.nx * self.ny
+    }
+
+    /// The usable cell (one with a free move) nearest to `p`, or `None` when there is none
+    /// within a cell diagonal.
+    pub fn cell_near(&self, p: &Point) -> Option<usize> {
+        let reach = self.resolution * std::f64::consts::SQRT_2;
+        self.usable
+            .iter()
+            .map(|&c| (c, (self.center(c) - p).norm()))
+            .filter(|&(_, d)| d <= reach)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(c, _)| c)
     }
 
     /// Centre of cell `c`, metres.
@@ -207,6 +242,11 @@ impl GridMap {
         out[k] = ux as f32;
         out[k + 1] = uy as f32;
         out[k + 2] = (2.0 * (d / cfg.distance_scale).min(1.0) - 1.0) as f32;
+        let (w, h) = (self.nx as Real * self.resolution, self.ny as Real * self.resolution);
+        let here = self.center(cell);
+        for (i, v) in [here.x / w, here.y / h, goal.x / w, goal.y / h].into_iter().enumerate() {
+            out[k + 3 + i] = (2.0 * v.clamp(0.0, 1.0) - 1.0) as f32;
+        }
     }
 }
 
@@ -266,11 +306,12 @@ pub struct GridEnv {
 }
 
 impl GridEnv {
-    /// A fresh episode on `map` (world index `map_index`), start and goal drawn from `rng` with a
-    /// grid distance in `[min_distance, max_distance]`.
+    /// A fresh episode on `map` (world index `map_index`): the goal `goal` or one drawn from
+    /// `rng`, a start drawn with a grid distance to it in `[min_distance, max_distance]`.
     pub fn reset<R: Rng + ?Sized>(
         grid: &GridMap,
         map_index: usize,
+        goal: Option<usize>,
         min_distance: Real,
         max_distance: Real,
         rng: &mut R,
@@ -281,7 +322,7 @@ impl GridEnv {
             ));
         }
         for _ in 0..200 {
-            let goal = grid.usable[rng.random_range(0..grid.usable.len())];
+            let goal = goal.unwrap_or_else(|| grid.usable[rng.random_range(0..grid.usable.len())]);
             let field = grid.distance_field(&[goal]);
             let starts: Vec<usize> = grid
                 .usable
@@ -319,7 +360,8 @@ impl GridEnv {
         let e = &mut self.episode;
         e.steps += 1;
         let (reward, terminated, outcome) = match grid.step(e.cell, k) {
-            None => (-cfg.collision_penalty, true, Some(Outcome::Collided)),
+            None if cfg.blocked_ends => (-cfg.collision_penalty, true, Some(Outcome::Collided)),
+            None => (-cfg.collision_penalty, false, None),
             Some(next) => {
                 let progress = Real::from(self.field[e.cell] - self.field[next]);
                 e.cell = next;
@@ -414,7 +456,7 @@ mod tests {
         let (_, g) = grid();
         let cfg = GridTaskConfig::default();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-        let mut env = GridEnv::reset(&g, 0, 1.0, 3.0, &mut rng).unwrap();
+        let mut env = GridEnv::reset(&g, 0, None, 1.0, 3.0, &mut rng).unwrap();
         let d0 = env.field[env.episode.cell];
         assert!((1.0..=3.0).contains(&f64::from(d0)));
         // Following the field downhill reaches the goal with the bonus.
@@ -435,13 +477,17 @@ mod tests {
         // penalty on it, plus the bonus.
         let want = (1.0 - cfg.step_penalty) * f64::from(d0) + cfg.goal_bonus;
         assert!((total - want).abs() < 1e-4, "{total} vs {want}");
-        // A blocked move ends the episode as a collision.
+        // A blocked move bumps (the agent stays), or ends the episode as a collision.
         let corner = 0;
         let mut env =
             GridEnv::restore(&g, GridEpisode { map: 0, cell: corner, goal: 5, steps: 0, reward: 0.0 }).unwrap();
         let blocked = (0..8).find(|&k| g.step(corner, k).is_none()).unwrap();
         let s = env.step(&g, &cfg, blocked);
-        assert!(s.terminated && s.outcome == Some(Outcome::Collided) && s.reward == -cfg.collision_penalty);
+        assert!(!s.terminated && s.outcome.is_none() && s.reward == -cfg.collision_penalty);
+        assert_eq!(env.episode.cell, corner);
+        let ends = GridTaskConfig { blocked_ends: true, ..cfg.clone() };
+        let s = env.step(&g, &ends, blocked);
+        assert!(s.terminated && s.outcome == Some(Outcome::Collided));
     }
 
     #[test]

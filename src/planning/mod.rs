@@ -60,10 +60,15 @@ pub enum PlannerKind {
     Ga,
     /// Ant colony optimisation on the grid (see [`Aco`]).
     Aco,
+    /// A trained grid policy of the DQN family (`train` with `task = "grid"`): planned by
+    /// `crate::env::grid_task::plan_with_policy`, not by [`plan_once`], since it needs the
+    /// policy.
+    Dqn,
 }
 
 impl PlannerKind {
-    /// All planners, in the order summaries list them.
+    /// The planners that need nothing but the map, in the order summaries list them (all but
+    /// [`PlannerKind::Dqn`]).
     pub const ALL: [PlannerKind; 6] = [
         PlannerKind::Prm,
         PlannerKind::Rrt,
@@ -82,6 +87,7 @@ impl PlannerKind {
             PlannerKind::Reference => "reference",
             PlannerKind::Ga => "ga",
             PlannerKind::Aco => "aco",
+            PlannerKind::Dqn => "dqn",
         }
     }
 
@@ -95,7 +101,7 @@ impl PlannerKind {
     /// resolution (the grid searches, the visibility graph), rather than in
     /// [`PlanStatus::BudgetExhausted`] (the sampling planners).
     pub fn proves_no_path(self) -> bool {
-        !matches!(self, PlannerKind::Prm | PlannerKind::Rrt)
+        matches!(self, PlannerKind::Astar | PlannerKind::Reference | PlannerKind::Ga | PlannerKind::Aco)
     }
 }
 
@@ -109,10 +115,12 @@ impl std::str::FromStr for PlannerKind {
     type Err = String;
 
     fn from_str(s: &str) -> std::result::Result<Self, String> {
-        PlannerKind::ALL.into_iter().find(|k| k.name().eq_ignore_ascii_case(s)).ok_or_else(|| {
-            let names: Vec<&str> = PlannerKind::ALL.iter().map(|k| k.name()).collect();
-            format!("unknown planner {s:?}: use one of {}", names.join(", "))
-        })
+        PlannerKind::ALL.into_iter().chain([PlannerKind::Dqn]).find(|k| k.name().eq_ignore_ascii_case(s)).ok_or_else(
+            || {
+                let names: Vec<&str> = PlannerKind::ALL.iter().map(|k| k.name()).collect();
+                format!("unknown planner {s:?}: use one of {}, or dqn with --checkpoint", names.join(", "))
+            },
+        )
     }
 }
 
@@ -185,6 +193,12 @@ pub fn plan_once<R: Rng + ?Sized>(
             let aco = Aco::new(world, radius, &config.aco)?;
             let setup = t.elapsed().as_secs_f64();
             (aco.plan(start, goal, rng), setup, Vec::new(), Vec::new())
+        }
+        PlannerKind::Dqn => {
+            return Err(crate::error::Error::Usage(
+                "the dqn planner is a trained grid policy: pass --checkpoint DIR (a run of `train` with task = \"grid\")"
+                    .into(),
+            ));
         }
     };
     let raw_length = plan.path.as_ref().map(Path::length);

@@ -249,16 +249,17 @@ struct DqnMeta {
 }
 
 impl DqnAgent {
-    /// A fresh agent for observations of `obs_dim` values, weights from `seed`. `cfg` must be
-    /// valid.
-    pub fn new(obs_dim: usize, cfg: &AgentConfig, seed: u64) -> Result<Self> {
+    /// A fresh agent for observations of `obs_dim` values and `n_actions` discrete actions
+    /// (the navigation task's `agent.dqn.actions`, the grid task's 8 moves), weights from
+    /// `seed`. `cfg` must be valid.
+    pub fn new(obs_dim: usize, n_actions: usize, cfg: &AgentConfig, seed: u64) -> Result<Self> {
         use crate::validate::Validate;
         cfg.validate().map_err(|e| Error::Usage(format!("invalid agent config: {e}")))?;
-        if obs_dim == 0 {
-            return Err(Error::Usage("the agent needs at least one observation value".into()));
+        if obs_dim == 0 || n_actions < 2 {
+            return Err(Error::Usage("the agent needs at least one observation value and two actions".into()));
         }
         let d = &cfg.dqn;
-        let shape = QShape { obs_dim, n_actions: d.actions.len(), hidden: d.hidden, dueling: d.dueling };
+        let shape = QShape { obs_dim, n_actions, hidden: d.hidden, dueling: d.dueling };
         let (device, plain) = devices(cfg.backend);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let q = QNet::new(&shape, cfg, &mut rng, &device);
@@ -315,10 +316,10 @@ impl DqnAgent {
         Ok(argmax_rows(&q, self.shape.n_actions))
     }
 
-    /// The `[a_v, a_w]` pair of action `i` in the actor's units.
+    /// The `[a_v, a_w]` pair of action `i` in the actor's units (the navigation task's table;
+    /// `[0, 0]` past its end, which only a grid agent has).
     pub fn action_pair(&self, i: usize) -> [f32; 2] {
-        let a = self.cfg.dqn.actions[i.min(self.shape.n_actions - 1)];
-        [a[0] as f32, a[1] as f32]
+        self.cfg.dqn.actions.get(i).map_or([0.0; 2], |a| [a[0] as f32, a[1] as f32])
     }
 
     /// Greedy actions of `n` observations as `[n * 2]` pairs, as DDPG's actor gives them.
@@ -459,7 +460,13 @@ impl DqnAgent {
 
     /// Rebuilds an agent from the parts in `bundle` for observations of `obs_dim` values and
     /// `cfg` (whose shape must match the checkpoint's); `origin` names the file in errors.
-    pub fn load_parts(obs_dim: usize, cfg: &AgentConfig, bundle: &Bundle, origin: &Path) -> Result<Self> {
+    pub fn load_parts(
+        obs_dim: usize,
+        n_actions: usize,
+        cfg: &AgentConfig,
+        bundle: &Bundle,
+        origin: &Path,
+    ) -> Result<Self> {
         let bad = |msg: String| Error::checkpoint(origin, msg);
         let meta_bytes = bundle.require("dqn.meta", origin)?;
         if let Some(v) = crate::io::json_u64(meta_bytes, "format_version")
@@ -469,7 +476,7 @@ impl DqnAgent {
         }
         let meta: DqnMeta =
             serde_json::from_slice(meta_bytes).map_err(|e| bad(format!("part `dqn.meta` is not valid: {e}")))?;
-        let mut agent = DqnAgent::new(obs_dim, cfg, 0)?;
+        let mut agent = DqnAgent::new(obs_dim, n_actions, cfg, 0)?;
         if meta.shape != agent.shape {
             let (s, c) = (&meta.shape, &agent.shape);
             return Err(bad(format!(
@@ -579,7 +586,7 @@ mod tests {
     #[test]
     fn targets_follow_the_double_and_plain_rules() {
         for double in [false, true] {
-            let a = DqnAgent::new(OBS, &cfg(DqnConfig { double, ..DqnConfig::default() }), 3).unwrap();
+            let a = DqnAgent::new(OBS, 7, &cfg(DqnConfig { double, ..DqnConfig::default() }), 3).unwrap();
             let mut b = DqnBatch::default();
             sample_batch(&buffer(), None, &mut ChaCha8Rng::seed_from_u64(2), 16, 1, 0.9, 3, 0.0, &mut b).unwrap();
             let y = a.targets(&b).unwrap();
@@ -597,7 +604,7 @@ mod tests {
 
     #[test]
     fn dueling_values_are_value_plus_centred_advantage() {
-        let a = DqnAgent::new(OBS, &cfg(DqnConfig { dueling: true, ..DqnConfig::default() }), 4).unwrap();
+        let a = DqnAgent::new(OBS, 7, &cfg(DqnConfig { dueling: true, ..DqnConfig::default() }), 4).unwrap();
         let obs: Vec<f32> = (0..3 * OBS).map(|i| (i as f32 * 0.37).sin()).collect();
         let q = a.q_values(&obs, 3).unwrap();
         let n = a.shape.n_actions;
@@ -617,7 +624,7 @@ mod tests {
     #[test]
     fn updates_learn_and_hard_targets_copy_on_schedule() {
         let dqn = DqnConfig { target_update_interval: 3, ..DqnConfig::default() };
-        let mut a = DqnAgent::new(OBS, &cfg(dqn), 5).unwrap();
+        let mut a = DqnAgent::new(OBS, 7, &cfg(dqn), 5).unwrap();
         let r = buffer();
         let mut b = DqnBatch::default();
         let mut rng = ChaCha8Rng::seed_from_u64(6);
@@ -636,7 +643,7 @@ mod tests {
         }
         // Soft targets move every update, by tau.
         let dqn = DqnConfig { target_update: TargetUpdate::Soft, ..DqnConfig::default() };
-        let mut s = DqnAgent::new(OBS, &AgentConfig { tau: 0.5, ..cfg(dqn) }, 5).unwrap();
+        let mut s = DqnAgent::new(OBS, 7, &AgentConfig { tau: 0.5, ..cfg(dqn) }, 5).unwrap();
         let [_, t0] = snapshot(&s);
         s.update(&b).unwrap();
         let [q1, t1] = snapshot(&s);
@@ -649,7 +656,7 @@ mod tests {
     fn a_reload_gives_a_bit_identical_next_update_and_other_shapes_are_refused() {
         let dir = tempfile::tempdir().unwrap();
         let c = cfg(DqnConfig { dueling: true, double: true, ..DqnConfig::default() });
-        let mut a = DqnAgent::new(OBS, &c, 7).unwrap();
+        let mut a = DqnAgent::new(OBS, 7, &c, 7).unwrap();
         let r = buffer();
         let mut b = DqnBatch::default();
         let mut rng = ChaCha8Rng::seed_from_u64(8);
@@ -662,18 +669,18 @@ mod tests {
         let path = dir.path().join("dqn.bin");
         bundle.write(&path).unwrap();
         let read = Bundle::read(&path).unwrap();
-        let mut back = DqnAgent::load_parts(OBS, &c, &read, &path).unwrap();
+        let mut back = DqnAgent::load_parts(OBS, 7, &c, &read, &path).unwrap();
         assert_eq!(snapshot(&a), snapshot(&back));
         sample_batch(&r, None, &mut rng, 16, 2, 0.9, 3, 0.0, &mut b).unwrap();
         assert_eq!(a.update(&b).unwrap(), back.update(&b).unwrap());
         assert_eq!(snapshot(&a), snapshot(&back));
         // Another shape, another file kind.
         let plain = cfg(DqnConfig::default());
-        let e = DqnAgent::load_parts(OBS, &plain, &read, &path).unwrap_err().to_string();
+        let e = DqnAgent::load_parts(OBS, 7, &plain, &read, &path).unwrap_err().to_string();
         assert!(e.contains("dqn.bin") && e.contains("dueling true") && e.contains("dueling false"), "{e}");
         let mut ddpg = Bundle::new();
         crate::rl::Agent::new(OBS, &AgentConfig::default(), 1).unwrap().save_parts(&mut ddpg).unwrap();
-        let e = DqnAgent::load_parts(OBS, &c, &ddpg, &path).unwrap_err().to_string();
+        let e = DqnAgent::load_parts(OBS, 7, &c, &ddpg, &path).unwrap_err().to_string();
         assert!(e.contains("`dqn.meta` is missing"), "{e}");
         // A poisoned agent is never saved.
         a.poison();
@@ -695,7 +702,7 @@ mod tests {
         let cold = (0..b.len).find(|&i| b.rows[i] != 4).unwrap();
         assert_eq!(b.weight[cold], 1.0);
         assert!((b.weight[hot[0]] - 1.0 / 9.0).abs() < 1e-6, "{}", b.weight[hot[0]]);
-        let mut a = DqnAgent::new(OBS, &cfg(DqnConfig::default()), 1).unwrap();
+        let mut a = DqnAgent::new(OBS, 7, &cfg(DqnConfig::default()), 1).unwrap();
         b.reward[0] = f32::NAN;
         let before = snapshot(&a);
         assert!(matches!(a.update(&b), Err(Error::Numerical(_))));

@@ -21,11 +21,12 @@ pub enum Learner {
 }
 
 impl Learner {
-    /// A fresh learner of `cfg.algorithm` for observations of `obs_dim` values, from `seed`.
-    pub fn new(obs_dim: usize, cfg: &AgentConfig, seed: u64) -> Result<Self> {
+    /// A fresh learner of `cfg.algorithm` for observations of `obs_dim` values (and
+    /// `discrete_actions` actions, read by the DQN family only), from `seed`.
+    pub fn new(obs_dim: usize, discrete_actions: usize, cfg: &AgentConfig, seed: u64) -> Result<Self> {
         Ok(match cfg.algorithm {
             Algorithm::Ddpg => Learner::Ddpg(Agent::new(obs_dim, cfg, seed)?),
-            Algorithm::Dqn => Learner::Dqn(DqnAgent::new(obs_dim, cfg, seed)?),
+            Algorithm::Dqn => Learner::Dqn(DqnAgent::new(obs_dim, discrete_actions, cfg, seed)?),
         })
     }
 
@@ -80,7 +81,13 @@ impl Learner {
 
     /// Rebuilds the learner `cfg.algorithm` names from `bundle`; a bundle of the other kind is
     /// refused with a message that says which it holds.
-    pub fn load_parts(obs_dim: usize, cfg: &AgentConfig, bundle: &Bundle, origin: &Path) -> Result<Self> {
+    pub fn load_parts(
+        obs_dim: usize,
+        discrete_actions: usize,
+        cfg: &AgentConfig,
+        bundle: &Bundle,
+        origin: &Path,
+    ) -> Result<Self> {
         let (want, other_part, other) = match cfg.algorithm {
             Algorithm::Ddpg => ("agent.meta", "dqn.meta", "a DQN-family"),
             Algorithm::Dqn => ("dqn.meta", "agent.meta", "a DDPG"),
@@ -97,7 +104,7 @@ impl Learner {
         }
         Ok(match cfg.algorithm {
             Algorithm::Ddpg => Learner::Ddpg(Agent::load_parts(obs_dim, cfg, bundle, origin)?),
-            Algorithm::Dqn => Learner::Dqn(DqnAgent::load_parts(obs_dim, cfg, bundle, origin)?),
+            Algorithm::Dqn => Learner::Dqn(DqnAgent::load_parts(obs_dim, discrete_actions, cfg, bundle, origin)?),
         })
     }
 

@@ -19,10 +19,11 @@
 //! The module's files follow the loop's seams: this file holds [`train`] and the loop itself,
 //! read top to bottom; `state` the trainer's state, a fresh start and a resume; `logs` the CSV
 //! logs; `faults` the test-only fault injection, kept out of the loop's reading path; `escape`
-//! the escape exploration.
+//! the escape exploration; `grid` the loop of the grid path-planning task (`task = "grid"`).
 
 pub mod escape;
 mod faults;
+mod grid;
 mod logs;
 mod state;
 
@@ -136,6 +137,9 @@ pub fn train(mut cfg: ExperimentConfig, config_path: &Path, opts: &RunOptions) -
     cfg.resolve_map_lists(config_path)?;
     let worlds = load_train_worlds(&cfg, config_path)?;
     let val_worlds = load_validation_worlds(&cfg, config_path, &worlds)?;
+    if cfg.task == crate::config::Task::Grid {
+        return grid::train_grid(cfg, worlds, val_worlds, &opts.out, opts.resume, opts.quiet, opts.stop.as_deref());
+    }
     // Refuse at once a map that cannot supply scenarios, instead of stopping mid-run. The
     // validation maps' streams follow the training maps' so a run without them checks as before.
     for (m, world) in worlds.iter().chain(if cfg.map.has_validation() { &val_worlds[..] } else { &[] }).enumerate() {

@@ -208,7 +208,7 @@ impl Trainer {
         }
         let seed = cfg.seed;
         let obs_dim = crate::env::obs_dim(cfg.lidar.beams);
-        let agent = Learner::new(obs_dim, &cfg.agent, rng::derive_seed(seed, "agent", 0))?;
+        let agent = Learner::new(obs_dim, cfg.discrete_actions(), &cfg.agent, rng::derive_seed(seed, "agent", 0))?;
         let replay = ReplayBuffer::new(cfg.agent.buffer_capacity, obs_dim, replay_action_dim(&cfg.agent))?;
         let priorities = uses_priorities(&cfg.agent).then(|| Priorities::new(cfg.agent.buffer_capacity));
         let noise = ActionNoise::new(&cfg.agent.noise, cfg.train.n_envs, ACTION_DIM);
@@ -304,7 +304,7 @@ impl Trainer {
         let bundle = Bundle::read(&path)?;
         let adjusted = check_resumable(&bundle, &cfg, &path)?;
         let obs_dim = crate::env::obs_dim(cfg.lidar.beams);
-        let agent = Learner::load_parts(obs_dim, &cfg.agent, &bundle, &path)?;
+        let agent = Learner::load_parts(obs_dim, cfg.discrete_actions(), &cfg.agent, &bundle, &path)?;
         let state_bytes = bundle.require("train.state", &path)?;
         if let Some(v) = crate::io::json_u64(state_bytes, "version")
             && v != u64::from(TRAIN_STATE_VERSION)
