@@ -221,6 +221,23 @@ fn eval_drives_a_dqn_policy_as_prm_dqn_and_refuses_mixed_methods() {
         &["eval", "--checkpoint", "checkpoints/ddpg-fe", "--map", &map, "--methods", "prm-dqn", "--out", &ev_dir],
         &["--methods prm-dqn", "DDPG policy", "prm-ddpg"],
     );
+    // Its learning curve beside another group's, on one chart.
+    let png = dir.path().join("curves.png").to_string_lossy().into_owned();
+    fails_with(&["plot", "--compare", &format!("DQN={run_dir}"), "--out", &png], &["no group", "eval.csv"]);
+    let longer = dir.path().join("longer");
+    run(&cfg, &longer, false, Some(1200));
+    let longer = longer.to_string_lossy().into_owned();
+    succeeds(&[
+        "plot",
+        "--compare",
+        &format!("DQN={longer}"),
+        "--compare",
+        &format!("again={longer},{longer}"),
+        "--out",
+        &png,
+    ]);
+    assert!(std::fs::metadata(&png).unwrap().len() > 1000);
+    fails_with(&["plot", "--compare", "no-equals-sign", "--out", &png], &["--compare", "LABEL=DIR"]);
     let onnx = dir.path().join("q.onnx").to_string_lossy().into_owned();
     fails_with(&["export", "--checkpoint", &run_dir, "--format", "onnx", "--out", &onnx], &["DQN-family", "export"]);
 }

@@ -252,14 +252,16 @@ pub fn run(args: PlanArgs) -> Result<()> {
         let rate = 100.0 * solved.len() as Real / runs.len() as Real;
         let len = median(solved.iter().filter_map(|r| r.metrics.map(|m| m.length)).collect());
         let time = median(runs.iter().map(|r| r.planned.total_time_s()).collect());
+        let corners = median(solved.iter().filter_map(|r| r.metrics.map(|m| m.corners as Real)).collect());
         let mut line = format!(
-            "{} over {} runs (seeds {}..={}): success {:.1}%, median length {}, median time {}",
+            "{} over {} runs (seeds {}..={}): success {:.1}%, median length {}, median corners {}, median time {}",
             args.planner,
             runs.len(),
             args.seed,
             args.seed.wrapping_add(runs.len() as u64 - 1),
             rate,
             len.map_or("-".to_string(), |l| format!("{l:.3} m")),
+            corners.map_or("-".to_string(), |c| format!("{c}")),
             time.map_or("-".to_string(), ms),
         );
         if args.drive {

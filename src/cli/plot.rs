@@ -44,6 +44,13 @@ pub fn run(args: PlotArgs) -> Result<()> {
         let groups = args.compare.iter().map(|g| group(g)).collect::<Result<Vec<_>>>()?;
         let out = args.out.ok_or_else(|| Error::Usage("--compare needs --out FILE".into()))?;
         let chart = crate::plot::curves::comparison_chart(&groups)?;
+        if chart.series.is_empty() {
+            return Err(Error::Usage(
+                "--compare: no group's runs share an evaluation step (their eval.csv files hold no common rows): \
+                 compare runs with train.eval_interval > 0 that evaluated at least once"
+                    .into(),
+            ));
+        }
         crate::plot::render_charts(&[chart], 1, &out)?;
         return super::say!("wrote {}", out.display());
     }
