@@ -331,6 +331,15 @@ fn the_grid_task_trains_resumes_exactly_and_plans_with_its_policy() {
     // The 8-connected grid's shortest path is 5 sqrt 2 + 1.5 = 8.57 m (the links to the query's
     // points aside): a path of cells is at least that long, and a learnt one not much longer.
     assert!((8.0..=1.5 * 8.57).contains(&len), "path length {len} against 8.57 m on the grid");
+    // A walled-in goal: the walk never reaches it, and says so with a non-zero exit.
+    let walled = common::write(
+        dir.path(),
+        "walled.toml",
+        "name = \"walled\"\nwidth = 10.0\nheight = 10.0\nstart = [1.0, 1.0]\ngoal = [8.0, 8.0]\n\
+         [[obstacles]]\nrect = { min = [6.5, 6.5], max = [9.5, 6.8] }\n[[obstacles]]\nrect = { min = [6.5, 9.2], max = [9.5, 9.5] }\n\
+         [[obstacles]]\nrect = { min = [6.5, 6.5], max = [6.8, 9.5] }\n[[obstacles]]\nrect = { min = [9.2, 6.5], max = [9.5, 9.5] }\n",
+    );
+    fails_with(&["plan", "--map", &walled, "--planner", "dqn", "--checkpoint", &run_dir], &["budget_exhausted"]);
     fails_with(&["plan", "--map", &map, "--planner", "dqn"], &["--checkpoint"]);
     fails_with(
         &["plan", "--map", &map, "--planner", "dqn", "--checkpoint", "checkpoints/ddpg-fe"],
