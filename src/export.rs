@@ -267,7 +267,7 @@ pub fn export(checkpoint: &Path, format: Format, out: &Path) -> Result<Vec<PathB
     let (learner, cfg) = load_policy(&file)?;
     let Some(agent) = learner.as_ddpg() else {
         return Err(Error::Usage(format!(
-            "{}: holds a DQN-family policy; export writes DDPG actors (a network from observation to (v, w)) and              does not write Q-networks yet",
+            "{}: holds a DQN-family policy; export writes DDPG actors (a network from observation to (v, w)) and does not write Q-networks yet",
             file.display()
         )));
     };

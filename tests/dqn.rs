@@ -223,7 +223,7 @@ fn eval_drives_a_dqn_policy_as_prm_dqn_and_refuses_mixed_methods() {
     );
     // Its learning curve beside another group's, on one chart.
     let png = dir.path().join("curves.png").to_string_lossy().into_owned();
-    fails_with(&["plot", "--compare", &format!("DQN={run_dir}"), "--out", &png], &["no group", "eval.csv"]);
+    fails_with(&["plot", "--compare", &format!("DQN={run_dir}"), "--out", &png], &["--compare DQN=", "eval.csv"]);
     let longer = dir.path().join("longer");
     run(&cfg, &longer, false, Some(1200));
     let longer = longer.to_string_lossy().into_owned();
@@ -331,7 +331,7 @@ fn the_grid_task_trains_resumes_exactly_and_plans_with_its_policy() {
     // The 8-connected grid's shortest path is 5 sqrt 2 + 1.5 = 8.57 m (the links to the query's
     // points aside): a path of cells is at least that long, and a learnt one not much longer.
     assert!((8.0..=1.5 * 8.57).contains(&len), "path length {len} against 8.57 m on the grid");
-    // A walled-in goal: the walk never reaches it, and says so with a non-zero exit.
+    // A walled-in goal: the flood fill before the walk proves it, with a non-zero exit.
     let walled = common::write(
         dir.path(),
         "walled.toml",
@@ -339,7 +339,7 @@ fn the_grid_task_trains_resumes_exactly_and_plans_with_its_policy() {
          [[obstacles]]\nrect = { min = [6.5, 6.5], max = [9.5, 6.8] }\n[[obstacles]]\nrect = { min = [6.5, 9.2], max = [9.5, 9.5] }\n\
          [[obstacles]]\nrect = { min = [6.5, 6.5], max = [6.8, 9.5] }\n[[obstacles]]\nrect = { min = [9.2, 6.5], max = [9.5, 9.5] }\n",
     );
-    fails_with(&["plan", "--map", &walled, "--planner", "dqn", "--checkpoint", &run_dir], &["budget_exhausted"]);
+    fails_with(&["plan", "--map", &walled, "--planner", "dqn", "--checkpoint", &run_dir], &["no_path"]);
     fails_with(&["plan", "--map", &map, "--planner", "dqn"], &["--checkpoint"]);
     fails_with(
         &["plan", "--map", &map, "--planner", "dqn", "--checkpoint", "checkpoints/ddpg-fe"],

@@ -205,8 +205,17 @@ pub fn run(args: EvalArgs) -> Result<()> {
         }
         None => (None, ExperimentConfig::default()),
     };
+    if cfg.task == crate::config::Task::Grid {
+        return Err(Error::Usage(format!(
+            "--checkpoint {}: holds a grid path-planning policy (task = \"grid\"), which moves between grid cells \
+             and does not drive the robot: plan with it with `plan --planner dqn --checkpoint`",
+            args.checkpoint.as_ref().map_or_else(String::new, |p| p.display().to_string())
+        )));
+    }
     if let Some(learner) = &agent {
-        methods = methods.into_iter().map(|m| m.for_policy(learner.algorithm())).collect::<Result<_>>()?;
+        let mapped = methods.iter().map(|m| m.for_policy(learner.algorithm())).collect::<Result<Vec<_>>>()?;
+        // prm-ddpg and prm-dqn both named map to one method: keep table order, drop repeats.
+        methods = Method::ALL.into_iter().filter(|m| mapped.contains(m)).collect();
     }
     let settings = match &args.config {
         Some(path) => super::load_config(path)?,

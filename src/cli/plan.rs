@@ -162,15 +162,19 @@ fn failure(status: PlanStatus) -> &'static str {
     }
 }
 
-/// The grid policy and its task settings that `--planner dqn --checkpoint` names, or `None`
-/// for the other planners.
-fn grid_policy(args: &PlanArgs) -> Result<Option<(crate::rl::DqnAgent, GridTaskConfig)>> {
+/// The grid policy that `--planner dqn --checkpoint` names, with its task settings and the
+/// disc its grid was inflated for in training (its robot radius plus its planner margin), or
+/// `None` for the other planners.
+fn grid_policy(args: &PlanArgs) -> Result<Option<(crate::rl::DqnAgent, GridTaskConfig, Real)>> {
     match (args.planner, &args.checkpoint) {
         (PlannerKind::Dqn, Some(path)) => {
             let file = resolve_policy(path)?;
             let (learner, cfg) = load_policy(&file)?;
             match (learner, cfg.task) {
-                (Learner::Dqn(agent), Task::Grid) => Ok(Some((agent, cfg.grid))),
+                (Learner::Dqn(agent), Task::Grid) => {
+                    let radius = cfg.robot.radius + cfg.planner.margin;
+                    Ok(Some((agent, cfg.grid, radius)))
+                }
                 _ => Err(Error::Usage(format!(
                     "--checkpoint {}: holds a policy of the navigation task; --planner dqn needs one trained with \
                      task = \"grid\" (configs/dqn-grid.toml); drive navigation policies with `eval`",
@@ -218,20 +222,30 @@ pub fn run(args: PlanArgs) -> Result<()> {
     for k in 0..args.runs {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed.wrapping_add(k as u64));
         let radius = config.planning_radius(args.planner, args.radius);
-        let mut planned = match &policy {
-            Some((agent, grid)) => Planned {
-                kind: PlannerKind::Dqn,
-                plan: plan_with_policy(agent, world, radius, grid, &start, &goal)?,
-                raw_length: None,
-                setup_time_s: 0.0,
-                graph: Vec::new(),
-                nodes: Vec::new(),
-            },
+        let planned = match &policy {
+            // On the grid it learnt on: its own disc, whatever --radius and the margin say.
+            Some((agent, grid, trained_radius)) => {
+                let mut plan = plan_with_policy(agent, world, *trained_radius, grid, &start, &goal)?;
+                let raw_length = plan.path.as_ref().map(crate::planning::Path::length);
+                if config.smoothing.enabled
+                    && let Some(path) = &plan.path
+                {
+                    let t = std::time::Instant::now();
+                    plan.path =
+                        Some(crate::planning::shortcut(world, *trained_radius, path, config.smoothing.max_checks));
+                    plan.planning_time_s += t.elapsed().as_secs_f64();
+                }
+                Planned {
+                    kind: PlannerKind::Dqn,
+                    plan,
+                    raw_length,
+                    setup_time_s: 0.0,
+                    graph: Vec::new(),
+                    nodes: Vec::new(),
+                }
+            }
             None => plan_once(args.planner, world, radius, &config, &start, &goal, &mut rng)?,
         };
-        if policy.is_some() {
-            planned.raw_length = planned.plan.path.as_ref().map(crate::planning::Path::length);
-        }
         let metrics =
             planned.plan.path.as_ref().map(|p| p.metrics(world, &config.corners, Some(planned.total_time_s())));
         let drive = match (&planned.plan.path, args.drive) {

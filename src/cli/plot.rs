@@ -43,14 +43,15 @@ pub fn run(args: PlotArgs) -> Result<()> {
     if !args.compare.is_empty() {
         let groups = args.compare.iter().map(|g| group(g)).collect::<Result<Vec<_>>>()?;
         let out = args.out.ok_or_else(|| Error::Usage("--compare needs --out FILE".into()))?;
-        let chart = crate::plot::curves::comparison_chart(&groups)?;
-        if chart.series.is_empty() {
-            return Err(Error::Usage(
-                "--compare: no group's runs share an evaluation step (their eval.csv files hold no common rows): \
-                 compare runs with train.eval_interval > 0 that evaluated at least once"
-                    .into(),
-            ));
+        for (label, dirs) in &groups {
+            if crate::plot::curves::spread_series(label, dirs, crate::plot::Rgb::PALETTE[0])?.is_empty() {
+                return Err(Error::Usage(format!(
+                    "--compare {label}=...: its runs share no evaluation step (their eval.csv files hold no common \
+                     rows): compare runs with train.eval_interval > 0 that evaluated at least once"
+                )));
+            }
         }
+        let chart = crate::plot::curves::comparison_chart(&groups)?;
         crate::plot::render_charts(&[chart], 1, &out)?;
         return super::say!("wrote {}", out.display());
     }

@@ -61,8 +61,7 @@ pub struct GridTaskConfig {
     pub step_penalty: Real,
     /// Reward for reaching the goal cell (default 10).
     pub goal_bonus: Real,
-    /// Penalty for a blocked move (default 1 while blocked moves only bump, 10 when they end
-    /// the episode).
+    /// Penalty for a blocked move (default 1).
     pub collision_penalty: Real,
     /// Whether a blocked move ends the episode as a collision (default false: the agent stays
     /// in its cell).
@@ -317,28 +316,39 @@ impl GridEnv {
         rng: &mut R,
     ) -> Result<Self> {
         if grid.usable.is_empty() {
-            return Err(Error::Usage(
-                "the grid has no free cell for an episode: lower grid.resolution or planner.margin".into(),
-            ));
+            return Err(Error::Usage(format!(
+                "map {map_index} (of map.train, or map.validation) has no free cell on the grid for an episode: lower \
+                 grid.resolution or planner.margin"
+            )));
         }
-        for _ in 0..200 {
+        // A fixed goal's field is the same every draw: computed once.
+        let fixed = goal.map(|g| grid.distance_field(&[g]));
+        let draws = if fixed.is_some() { 1 } else { 200 };
+        for _ in 0..draws {
             let goal = goal.unwrap_or_else(|| grid.usable[rng.random_range(0..grid.usable.len())]);
-            let field = grid.distance_field(&[goal]);
+            let field = fixed.clone().unwrap_or_else(|| grid.distance_field(&[goal]));
             let starts: Vec<usize> = grid
                 .usable
                 .iter()
                 .copied()
-                .filter(|&c| (min_distance..=max_distance).contains(&Real::from(field[c])))
+                .filter(|&c| c != goal && (min_distance..=max_distance).contains(&Real::from(field[c])))
                 .collect();
             if !starts.is_empty() {
                 let cell = starts[rng.random_range(0..starts.len())];
                 return Ok(Self { episode: GridEpisode { map: map_index, cell, goal, steps: 0, reward: 0.0 }, field });
             }
         }
-        Err(Error::Usage(format!(
-            "no start and goal cells {min_distance}-{max_distance} m apart along the grid in 200 draws: widen \
-             scenario.min_distance..scenario.max_distance"
-        )))
+        Err(Error::Usage(match goal {
+            Some(_) => format!(
+                "map {map_index}: no start cell {min_distance}-{max_distance} m from its goal (grid.goals[{map_index}]) \
+                 along the grid: move that goal out of the enclosed area, or widen \
+                 scenario.min_distance..scenario.max_distance"
+            ),
+            None => format!(
+                "map {map_index}: no start and goal cells {min_distance}-{max_distance} m apart along the grid in 200 \
+                 draws: widen scenario.min_distance..scenario.max_distance"
+            ),
+        }))
     }
 
     /// The environment of a saved episode.
@@ -384,7 +394,8 @@ impl GridEnv {
 /// the cell next to the start until a cell linked to the goal, as start, cell centres, goal.
 /// A blocked move, a cell entered a third time (the walk loops) or `max_steps` moves end in
 /// [`PlanStatus::BudgetExhausted`]; an unusable start or goal gets its status as every planner
-/// gives it.
+/// gives it, and a goal no chain of free moves reaches [`PlanStatus::NoPath`] (the grid's flood
+/// fill, before any walk).
 pub fn plan_with_policy(
     agent: &DqnAgent,
     world: &World,
@@ -400,20 +411,29 @@ pub fn plan_with_policy(
         Prepared::Search(q) => q,
     };
     let grid = GridMap::from_graph(&graph);
-    // The start link nearest the start.
-    let Some(&(first, _)) = q.from_start.iter().min_by(|a, b| a.1.total_cmp(&b.1)) else {
+    // The start link nearest the start; the goal as training showed goals, a cell centre (of
+    // the goal link nearest the goal).
+    let nearest =
+        |links: &mut dyn Iterator<Item = (usize, Real)>| links.min_by(|a, b| a.1.total_cmp(&b.1)).map(|l| l.0);
+    let (Some(first), Some(goal_cell)) =
+        (nearest(&mut q.from_start.iter().copied()), nearest(&mut q.to_goal.iter().map(|(&c, &d)| (c, d))))
+    else {
         return Ok(Plan::failed(PlanStatus::NoPath, started, 0));
     };
+    let seen_goal = grid.center(goal_cell);
     let mut cells = vec![first];
     let mut visits = vec![0u8; grid.cells()];
     visits[first] = 1;
     let mut obs = vec![0.0f32; cfg.obs_dim()];
     let mut cell = first;
-    for _ in 0..cfg.max_steps {
+    for moves in 0..=cfg.max_steps {
         if q.to_goal.contains_key(&cell) {
             return Ok(Plan::solved(graph.path(start, &cells, goal), started, cells.len()));
         }
-        grid.observe(cfg, cell, goal, &mut obs);
+        if moves == cfg.max_steps {
+            break;
+        }
+        grid.observe(cfg, cell, &seen_goal, &mut obs);
         let k = agent.greedy(&obs, 1)?[0];
         let Some(next) = grid.step(cell, k) else { break };
         visits[next] = visits[next].saturating_add(1);

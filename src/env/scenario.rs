@@ -231,7 +231,7 @@ impl ScenarioConfig {
             return Ok(());
         }
         Err(Error::Usage(format!(
-            "map {}: only {accepted} of {tries} random start-goal draws fit scenario.start_clearance = {} m,              scenario.goal_clearance = {} m and {}-{} m apart (fewer than 1 in {MIN_SUPPLY_TRIES}), so training would              soon stop on a scenario it cannot draw: lower scenario.start_clearance, scenario.goal_clearance or              scenario.min_distance, or train on a map with more free space",
+            "map {}: only {accepted} of {tries} random start-goal draws fit scenario.start_clearance = {} m, scenario.goal_clearance = {} m and {}-{} m apart (fewer than 1 in {MIN_SUPPLY_TRIES}), so training would soon stop on a scenario it cannot draw: lower scenario.start_clearance, scenario.goal_clearance or scenario.min_distance, or train on a map with more free space",
             world.name(),
             start_clear,
             goal_clear,

@@ -8,8 +8,9 @@
 //! - Each ant starts at a cell linked to the start and moves to an unvisited free neighbour
 //!   `v` of its cell `u` with probability proportional to `tau(u, v)^alpha * eta(v)^beta`,
 //!   `eta(v) = 1 / (distance from v to the goal + one cell)`. An ant without an unvisited
-//!   neighbour steps back (its tabu list keeps the dead end closed), so every ant reaches the
-//!   goal unless none can: the first ant then proves the goal unreachable at this resolution
+//!   neighbour steps back (its tabu list keeps the dead end closed), and the ants start only
+//!   from start links joined to the goal (a flood fill decides it first), so every ant reaches
+//!   the goal; no such link proves the goal unreachable at this resolution
 //!   ([`PlanStatus::NoPath`]).
 //! - After all `ants` of an iteration: every move evaporates, `tau <- (1 - evaporation) tau`;
 //!   each ant adds `deposit * d / L` on its moves (`L` its length, `d` the straight distance
@@ -52,7 +53,8 @@ pub struct AcoConfig {
     pub iterations: usize,
     /// Iterations without a shorter walk before stopping (default 30). Range 1 to 1,000,000.
     pub stall_iterations: usize,
-    /// Weight of the pheromone, exponent (default 1). Range 0 to 20.
+    /// Weight of the pheromone, exponent (default 1). Range 0 to 5 (with `tau_max` at most 1e6,
+    /// the move weights stay finite).
     pub alpha: Real,
     /// Weight of the pull toward the goal, exponent (default 30: with `eta = 1 / distance`, one
     /// cell closer at 10 m is worth only 1% more, so a small exponent barely steers). Range 0
@@ -65,11 +67,11 @@ pub struct AcoConfig {
     pub deposit: Real,
     /// Extra deposits of the best walk so far, in ants (default 5). Range 0 to 1e6.
     pub elitist: Real,
-    /// Pheromone on every move at the start (default 1). Range 1e-9 to 1e6.
+    /// Pheromone on every move at the start (default 1). Range 1e-9 to tau_max.
     pub tau_initial: Real,
     /// Least pheromone a move keeps (default 0.01). Range 0 to tau_max.
     pub tau_min: Real,
-    /// Most pheromone a move holds (default 20). Range tau_min to 1e9.
+    /// Most pheromone a move holds (default 20). Range tau_min to 1e6.
     pub tau_max: Real,
     /// Wall-clock limit, seconds (default 30). Range 0.001 to 3600.
     pub max_time_s: Real,
@@ -101,13 +103,13 @@ impl Validate for AcoConfig {
         validate::count_in_range("planner.aco.ants", self.ants, 1, 10_000)?;
         validate::count_in_range("planner.aco.iterations", self.iterations, 1, 1_000_000)?;
         validate::count_in_range("planner.aco.stall_iterations", self.stall_iterations, 1, 1_000_000)?;
-        validate::in_range("planner.aco.alpha", self.alpha, 0.0, 20.0)?;
+        validate::in_range("planner.aco.alpha", self.alpha, 0.0, 5.0)?;
         validate::in_range("planner.aco.beta", self.beta, 0.0, 100.0)?;
         validate::in_range("planner.aco.evaporation", self.evaporation, 0.0, 1.0)?;
         validate::in_range("planner.aco.deposit", self.deposit, 0.0, 1e6)?;
         validate::in_range("planner.aco.elitist", self.elitist, 0.0, 1e6)?;
-        validate::in_range("planner.aco.tau_initial", self.tau_initial, 1e-9, 1e6)?;
-        validate::in_range("planner.aco.tau_max", self.tau_max, 1e-9, 1e9)?;
+        validate::in_range("planner.aco.tau_max", self.tau_max, 1e-9, 1e6)?;
+        validate::in_range("planner.aco.tau_initial", self.tau_initial, 1e-9, self.tau_max)?;
         validate::in_range("planner.aco.tau_min", self.tau_min, 0.0, self.tau_max)?;
         validate::in_range("planner.aco.max_time_s", self.max_time_s, 1e-3, 3600.0)
     }
@@ -169,7 +171,7 @@ impl<'w> Aco<'w> {
                     &mut expanded,
                 );
                 let Some(cells) = cells else {
-                    // The walk visited every reachable cell: no chain exists.
+                    // Unreachable: every start link is joined to the goal (GridGraph::prepare).
                     return Plan::failed(PlanStatus::NoPath, started, expanded);
                 };
                 let links = q.from_start.iter().find(|l| l.0 == cells[0]).map_or(0.0, |l| l.1)

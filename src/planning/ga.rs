@@ -9,8 +9,9 @@
 //!
 //! - **Initial population**: randomised depth-first walks from the start toward the goal
 //!   (each step drawn among the unvisited neighbours with weight `1 / (distance to goal)^bias`),
-//!   so every individual is a collision-free chain; a first walk that exhausts the reachable
-//!   cells proves the goal unreachable at this resolution ([`PlanStatus::NoPath`]).
+//!   so every individual is a collision-free chain. The walks start only from start links
+//!   joined to the goal (a flood fill decides it first); none proves the goal unreachable at
+//!   this resolution ([`PlanStatus::NoPath`]).
 //! - **Selection**: tournaments of `tournament` individuals; the `elite` best pass unchanged.
 //! - **Crossover** (probability `crossover`): at a cell both parents visit, the head of one and
 //!   the tail of the other.
@@ -333,8 +334,8 @@ impl<'a, 'w> Search<'a, 'w> {
         }
     }
 
-    /// The cells of the 8-connected grid line from `a` to `b`, both included (diagonal steps
-    /// while both coordinates differ, then straight ones): it may run through obstacles.
+    /// The cells of the 8-connected grid line from `a` to `b`, both included (Bresenham's
+    /// line, diagonal and straight steps interleaved): it may run through obstacles.
     fn grid_line(&self, a: usize, b: usize) -> Vec<usize> {
         let nx = self.ga.graph.dims().0;
         let (mut i, mut j) = ((a % nx) as i64, (a / nx) as i64);

@@ -118,7 +118,11 @@ impl<'w> GridGraph<'w> {
     }
 
     /// Decides what can be decided before a search (the query's start and goal, a goal within
-    /// two cells of the start, points that link to no cell), as grid A* does.
+    /// two cells of the start, points that link to no cell), as grid A* does, and keeps only
+    /// the start links from which a goal link can be reached (one flood fill from the goal
+    /// links over the free moves, which are symmetric): none left proves that no chain exists
+    /// at this resolution ([`PlanStatus::NoPath`]), and a walk from a kept link always ends at
+    /// the goal.
     pub fn prepare(&self, world: &World, start: &Point, goal: &Point, started: Instant) -> Prepared {
         let radius = self.astar.grid().radius();
         if let Some(status) = check_query(world, radius, start, goal) {
@@ -127,12 +131,31 @@ impl<'w> GridGraph<'w> {
         if (start - goal).norm() <= 2.0 * self.resolution() && world.segment_free(start, goal, radius) {
             return Prepared::Done(Plan::solved(Path::new(vec![*start, *goal]), started, 0));
         }
-        let from_start = self.astar.links(start);
         let to_goal: HashMap<usize, Real> = self.astar.links(goal).into_iter().collect();
+        let reachable = self.reachable_from(to_goal.keys().copied());
+        let from_start: Vec<(usize, Real)> = self.astar.links(start).into_iter().filter(|l| reachable[l.0]).collect();
         if from_start.is_empty() || to_goal.is_empty() {
             return Prepared::Done(Plan::failed(PlanStatus::NoPath, started, 0));
         }
         Prepared::Search(Query { from_start, to_goal })
+    }
+
+    /// Which cells a chain of free moves joins to one of `seeds`.
+    fn reachable_from(&self, seeds: impl Iterator<Item = usize>) -> Vec<bool> {
+        let mut seen = vec![false; self.cells()];
+        let mut stack: Vec<usize> = seeds.collect();
+        for &s in &stack {
+            seen[s] = true;
+        }
+        while let Some(u) = stack.pop() {
+            for (_, v, _) in self.neighbours(u) {
+                if !seen[v] {
+                    seen[v] = true;
+                    stack.push(v);
+                }
+            }
+        }
+        seen
     }
 
     /// The path start, cell centres of `chain`, goal.

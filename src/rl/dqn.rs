@@ -135,7 +135,7 @@ pub struct DqnStats {
 /// `n_step` steps along the rows `stride` apart (one environment's consecutive transitions when
 /// `stride` environments push in turn), discounted by `gamma`; importance weights use the
 /// exponent `beta`. The buffer's actions are the action indices, one value a row.
-#[allow(clippy::too_many_arguments)] // one call site, the trainer's; a struct would only rename them
+#[allow(clippy::too_many_arguments)] // called by the two trainers and a bench; a struct would only rename them
 pub fn sample_batch(
     replay: &ReplayBuffer,
     priorities: Option<&Priorities>,

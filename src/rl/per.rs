@@ -91,9 +91,13 @@ impl Priorities {
         for i in 0..n {
             let mass = (slice * (i as f64 + rng.random_range(0.0..1.0))).min(total * (1.0 - f64::EPSILON));
             let mut row = self.find(mass);
-            // A row at priority 0 is only hit by rounding at a slice's edge: take the one before.
+            // A row at priority 0 is only hit by rounding at a slice's edge: take the nearest
+            // one before it, or after it when none before has any.
             while self.get(row) <= 0.0 && row > 0 {
                 row -= 1;
+            }
+            while self.get(row) <= 0.0 && row + 1 < self.capacity {
+                row += 1;
             }
             rows.push(row);
             probs.push(self.get(row) / total);

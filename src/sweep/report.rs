@@ -142,8 +142,11 @@ fn score(run: &SweepRun, dir: &Path, scenario_seed: u64) -> Result<RunScore> {
     let train = if cfg.map.has_validation() { Vec::new() } else { load_train_worlds(&cfg, &config_path)? };
     let worlds = load_validation_worlds(&cfg, &config_path, &train)?;
     cfg.seed = scenario_seed;
-    let cases = eval_scenarios(&cfg, &worlds)?;
-    let e = evaluate(&agent, &cfg, &worlds, &cases, 0)?;
+    let e = if cfg.task == crate::config::Task::Grid {
+        crate::train::evaluate_grid_policy(&agent, &cfg, &worlds)?
+    } else {
+        evaluate(&agent, &cfg, &worlds, &eval_scenarios(&cfg, &worlds)?, 0)?
+    };
     Ok(RunScore { seed: run.seed, success: e.success, collision: e.collision, train_seconds: train_seconds(&d)? })
 }
 

@@ -196,6 +196,18 @@ fn evaluate(
     })
 }
 
+/// The grid policy `learner` on `cfg`'s validation cases (drawn from `cfg.seed`) of the grids
+/// of `worlds`, as training evaluates it: for `sweep report`, which scores every run of a grid
+/// sweep on the same cases.
+pub fn evaluate_grid_policy(learner: &Learner, cfg: &ExperimentConfig, worlds: &[Arc<World>]) -> Result<EvalPoint> {
+    let Learner::Dqn(agent) = learner else {
+        return Err(Error::Usage("a grid policy is a DQN-family policy; this file holds a DDPG one".into()));
+    };
+    let grids = grids(cfg, worlds)?;
+    let cases = validation_cases(cfg, &grids)?;
+    evaluate(agent, cfg, &grids, &cases, 0)
+}
+
 /// Trains the grid task as configured into `out` (fresh, or resumed from its checkpoint).
 pub(super) fn train_grid(
     cfg: ExperimentConfig,

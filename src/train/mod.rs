@@ -50,6 +50,7 @@ use logs::{Interval, Logs};
 use state::Trainer;
 
 pub use escape::EscapeConfig;
+pub use grid::evaluate_grid_policy;
 pub use state::TRAIN_STATE_VERSION;
 
 /// Why a run stopped.
