@@ -171,7 +171,9 @@ fn a_run_directory_resumes_by_itself_from_anywhere() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(text.contains("after 400 steps"), "{text}");
     // Its own config, passed explicitly, resumes it too (with a longer run).
-    let longer = common::write(dir.path(), "longer.toml", &stored.replace("max_steps = 400", "max_steps = 800"));
+    let mut edited: toml::Table = toml::from_str(&stored).unwrap();
+    edited["train"].as_table_mut().unwrap().insert("max_steps".into(), toml::Value::Integer(800));
+    let longer = common::write(dir.path(), "longer.toml", &toml::to_string(&edited).unwrap());
     let text = common::succeeds(&["train", "--config", &longer, "--resume", out.to_str().unwrap(), "--quiet"]);
     assert!(text.contains("after 800 steps"), "{text}");
 }
