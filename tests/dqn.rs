@@ -331,6 +331,22 @@ fn the_grid_task_trains_resumes_exactly_and_plans_with_its_policy() {
     // The 8-connected grid's shortest path is 5 sqrt 2 + 1.5 = 8.57 m (the links to the query's
     // points aside): a path of cells is at least that long, and a learnt one not much longer.
     assert!((8.0..=1.5 * 8.57).contains(&len), "path length {len} against 8.57 m on the grid");
+    // Another process (other hash-map seeds) plans the same path, as it does for GA and ACO.
+    for planner in ["dqn", "ga", "aco"] {
+        let paths: Vec<serde_json::Value> = (0..2)
+            .map(|k| {
+                let j = dir.path().join(format!("{planner}-{k}.json")).to_string_lossy().into_owned();
+                let mut args = vec!["plan", "--map", &map, "--planner", planner, "--radius", "0.2", "--json", &j];
+                if planner == "dqn" {
+                    args.extend(["--checkpoint", &run_dir]);
+                }
+                succeeds(&args);
+                let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+                doc["points"].clone()
+            })
+            .collect();
+        assert_eq!(paths[0], paths[1], "{planner}: two processes planned different paths");
+    }
     // A walled-in goal: the flood fill before the walk proves it, with a non-zero exit.
     let walled = common::write(
         dir.path(),

@@ -413,8 +413,10 @@ pub fn plan_with_policy(
     let grid = GridMap::from_graph(&graph);
     // The start link nearest the start; the goal as training showed goals, a cell centre (of
     // the goal link nearest the goal).
-    let nearest =
-        |links: &mut dyn Iterator<Item = (usize, Real)>| links.min_by(|a, b| a.1.total_cmp(&b.1)).map(|l| l.0);
+    // Ties go to the lower cell index, so the answer does not depend on the hash map's order.
+    let nearest = |links: &mut dyn Iterator<Item = (usize, Real)>| {
+        links.min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0))).map(|l| l.0)
+    };
     let (Some(first), Some(goal_cell)) =
         (nearest(&mut q.from_start.iter().copied()), nearest(&mut q.to_goal.iter().map(|(&c, &d)| (c, d))))
     else {
