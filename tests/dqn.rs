@@ -373,3 +373,34 @@ fn the_grid_task_trains_resumes_exactly_and_plans_with_its_policy() {
     let e = ExperimentConfig::load(&bad).unwrap_err().to_string();
     assert!(e.contains("task") && e.contains("agent.algorithm"), "{e}");
 }
+
+/// The shipped DQN-family policies load and do their job: `checkpoints/d3qn` drives PRM's
+/// waypoints on FE (99% of 100 held-out scenarios measured, docs/dqn.md), and
+/// `checkpoints/d3qn-grid` plans FE's query on its grid.
+#[test]
+fn shipped_dqn_policies_drive_and_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ev").to_string_lossy().into_owned();
+    succeeds(&[
+        "eval",
+        "--checkpoint",
+        "checkpoints/d3qn",
+        "--map",
+        "fe",
+        "--scenarios",
+        "20",
+        "--seed",
+        "99",
+        "--methods",
+        "prm-ddpg",
+        "--out",
+        &out,
+        "--no-figures",
+    ]);
+    let table = std::fs::read_to_string(dir.path().join("ev/table.md")).unwrap();
+    let row = table.lines().find(|l| l.starts_with("| PRM-DQN |")).unwrap_or_else(|| panic!("{table}"));
+    let success: f64 = row.split('|').nth(2).unwrap().split_whitespace().next().unwrap().parse().unwrap();
+    assert!(success >= 85.0, "{row}");
+    let text = succeeds(&["plan", "--map", "fe", "--planner", "dqn", "--checkpoint", "checkpoints/d3qn-grid"]);
+    assert!(text.contains("dqn solved"), "{text}");
+}

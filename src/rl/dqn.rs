@@ -499,25 +499,11 @@ impl DqnAgent {
     }
 }
 
-/// Every float parameter of `m`, flattened (for tests that compare networks).
-#[cfg(test)]
-pub(crate) fn flat_params<M: Module>(m: &M) -> Vec<f32> {
-    use burn::module::{ModuleVisitor, Param};
-    struct Flat(Vec<f32>);
-    impl ModuleVisitor for Flat {
-        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-            self.0.extend(host(param.val()).unwrap());
-        }
-    }
-    let mut f = Flat(Vec::new());
-    m.visit(&mut f);
-    f.0
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::rl::config::DqnConfig;
+    use crate::rl::ddpg::test_util::params;
     use crate::rl::replay::Transition;
 
     const OBS: usize = 5;
@@ -527,7 +513,7 @@ mod tests {
     }
 
     fn snapshot(a: &DqnAgent) -> [Vec<f32>; 2] {
-        [flat_params(&a.q), flat_params(&a.q_target)]
+        [params(&a.q), params(&a.q_target)]
     }
 
     /// A buffer of 3 environments x 6 steps: reward = 10 * env + step, env 1 terminates at
