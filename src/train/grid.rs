@@ -19,7 +19,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::logs::{Interval, Logs, truncate_logs};
-use super::state::check_resumable;
+use super::state::{add_replay, check_resumable, read_replay, stopped_at};
 use super::{StopReason, TrainSummary, crossed, progress_bar};
 use crate::config::ExperimentConfig;
 use crate::env::grid_task::{GRID_ACTIONS, GridEnv, GridEpisode, GridMap};
@@ -314,28 +314,7 @@ impl GridTrainer {
                 "the maps or train.n_envs differ from the ones this run was trained with; an exact resume needs the same",
             ));
         }
-        let replay = match bundle.get("train.replay") {
-            Some(bytes) => ReplayBuffer::from_bytes(bytes, &path)?,
-            None => {
-                return Err(Error::checkpoint(
-                    &path,
-                    "holds no replay buffer (saved with train.save_replay = false), so training cannot resume exactly",
-                ));
-            }
-        };
-        if (replay.capacity(), replay.obs_dim(), replay.action_dim()) != (cfg.agent.buffer_capacity, d, 1) {
-            return Err(Error::checkpoint(
-                &path,
-                "its replay buffer does not fit the config: the parts come from different runs",
-            ));
-        }
-        let priorities = match (cfg.agent.dqn.prioritized, bundle.get("train.priorities")) {
-            (false, _) => None,
-            (true, Some(b)) => Some(Priorities::from_bytes(b, cfg.agent.buffer_capacity, &path)?),
-            (true, None) => {
-                return Err(Error::checkpoint(&path, "holds no `train.priorities` part for its prioritized replay"));
-            }
-        };
+        let (replay, priorities) = read_replay(&bundle, &path, &cfg.agent, d)?;
         let (grids, val_grids) = (grids(&cfg, worlds)?, grids(&cfg, val_worlds)?);
         let goals = goal_cells(&cfg, &grids)?;
         let envs = state
@@ -381,24 +360,12 @@ impl GridTrainer {
             .map_err(|e| Error::internal(format!("cannot serialise the grid state: {e}")))?;
         bundle.insert("grid.state", state);
         bundle.insert("train.config", config_to_toml(&self.cfg)?.into_bytes());
-        if self.cfg.train.save_replay {
-            bundle.insert("train.replay", self.replay.to_bytes());
-            if let Some(p) = &self.priorities {
-                bundle.insert("train.priorities", p.to_bytes());
-            }
-        }
+        add_replay(&mut bundle, self.cfg.train.save_replay, &self.replay, self.priorities.as_ref());
         bundle.write(&self.out.join(CHECKPOINT_FILE))
     }
 
     fn stopped(&self, e: Error) -> Error {
-        let Error::Numerical(m) = e else { return e };
-        let path = self.out.join(CHECKPOINT_FILE);
-        let kept = if path.exists() {
-            format!("the last checkpoint, {}, is kept", path.display())
-        } else {
-            "it had not written a checkpoint yet".to_string()
-        };
-        Error::Numerical(format!("{m}; training stopped at step {} without saving; {kept}", self.state.steps))
+        stopped_at(&self.out, self.state.steps, e)
     }
 
     fn window_mean(&self) -> (f64, f64) {

@@ -132,6 +132,75 @@ pub(super) fn check_resumable(bundle: &Bundle, cfg: &ExperimentConfig, path: &Pa
     Ok(adjusted_keys(&saved_value, &now_value))
 }
 
+/// Adds where a run in `out` stopped to a numerical fault's message (the step, and whether a
+/// checkpoint is kept); other errors pass unchanged. Both training loops call it before
+/// anything is written, so the last checkpoint on disk is the last good one.
+pub(super) fn stopped_at(out: &Path, steps: u64, e: Error) -> Error {
+    let Error::Numerical(m) = e else { return e };
+    let path = out.join(CHECKPOINT_FILE);
+    let kept = if path.exists() {
+        format!("the last checkpoint, {}, is kept", path.display())
+    } else {
+        "it had not written a checkpoint yet".to_string()
+    };
+    Error::Numerical(format!("{m}; training stopped at step {steps} without saving; {kept}"))
+}
+
+/// The replay buffer of the checkpoint `bundle` (read from `path`), checked against the
+/// config's capacity, `obs_dim` and the agent's action width, and with prioritized replay its
+/// priorities: what both training loops resume from.
+pub(super) fn read_replay(
+    bundle: &Bundle,
+    path: &Path,
+    agent: &AgentConfig,
+    obs_dim: usize,
+) -> Result<(ReplayBuffer, Option<Priorities>)> {
+    let Some(bytes) = bundle.get("train.replay") else {
+        return Err(Error::checkpoint(
+            path,
+            "holds no replay buffer (saved with train.save_replay = false), so training cannot resume exactly; start a new run, or evaluate this checkpoint",
+        ));
+    };
+    let replay = ReplayBuffer::from_bytes(bytes, path)?;
+    let want = (agent.buffer_capacity, obs_dim, replay_action_dim(agent));
+    let got = (replay.capacity(), replay.obs_dim(), replay.action_dim());
+    if got != want {
+        return Err(Error::checkpoint(
+            path,
+            format!(
+                "its replay buffer (capacity {}, obs_dim {}, action_dim {}) does not fit the config (capacity {}, obs_dim {}, action_dim {}): the parts come from different runs",
+                got.0, got.1, got.2, want.0, want.1, want.2
+            ),
+        ));
+    }
+    let priorities = match (uses_priorities(agent), bundle.get("train.priorities")) {
+        (false, _) => None,
+        (true, Some(bytes)) => Some(Priorities::from_bytes(bytes, agent.buffer_capacity, path)?),
+        (true, None) => {
+            return Err(Error::checkpoint(
+                path,
+                "holds no `train.priorities` part for its prioritized replay, so training cannot resume exactly; start a new run",
+            ));
+        }
+    };
+    Ok((replay, priorities))
+}
+
+/// Adds the replay buffer (and any priorities) to a checkpoint, unless `save_replay` is off.
+pub(super) fn add_replay(
+    bundle: &mut Bundle,
+    save_replay: bool,
+    replay: &ReplayBuffer,
+    priorities: Option<&Priorities>,
+) {
+    if save_replay {
+        bundle.insert("train.replay", replay.to_bytes());
+        if let Some(p) = priorities {
+            bundle.insert("train.priorities", p.to_bytes());
+        }
+    }
+}
+
 /// The maps' fingerprints a checkpoint keeps: the training maps', then the validation maps'
 /// when they are configured apart (so runs without them keep their old fingerprints).
 fn fingerprints(cfg: &ExperimentConfig, worlds: &[Arc<World>], val_worlds: &[Arc<World>]) -> Vec<u32> {
@@ -322,39 +391,7 @@ impl Trainer {
                 "the training or validation maps differ from the ones this run was trained on (a map file was edited, a path now points elsewhere, or a folder holds other maps); an exact resume needs the same maps",
             ));
         }
-        let replay = match bundle.get("train.replay") {
-            Some(bytes) => {
-                let replay = ReplayBuffer::from_bytes(bytes, &path)?;
-                let want = (cfg.agent.buffer_capacity, obs_dim, replay_action_dim(&cfg.agent));
-                let got = (replay.capacity(), replay.obs_dim(), replay.action_dim());
-                if got != want {
-                    return Err(Error::checkpoint(
-                        &path,
-                        format!(
-                            "its replay buffer (capacity {}, obs_dim {}, action_dim {}) does not fit the config (capacity {}, obs_dim {}, action_dim {}): the parts come from different runs",
-                            got.0, got.1, got.2, want.0, want.1, want.2
-                        ),
-                    ));
-                }
-                replay
-            }
-            None => {
-                return Err(Error::checkpoint(
-                    &path,
-                    "holds no replay buffer (saved with train.save_replay = false), so training cannot resume exactly; start a new run, or evaluate this checkpoint",
-                ));
-            }
-        };
-        let priorities = match (uses_priorities(&cfg.agent), bundle.get("train.priorities")) {
-            (false, _) => None,
-            (true, Some(bytes)) => Some(Priorities::from_bytes(bytes, cfg.agent.buffer_capacity, &path)?),
-            (true, None) => {
-                return Err(Error::checkpoint(
-                    &path,
-                    "holds no `train.priorities` part for its prioritized replay, so training cannot resume exactly; start a new run",
-                ));
-            }
-        };
+        let (replay, priorities) = read_replay(&bundle, &path, &cfg.agent, obs_dim)?;
         let noise = ActionNoise::from_state(&cfg.agent.noise, state.noise.clone(), cfg.train.n_envs, ACTION_DIM)
             .ok_or_else(|| Error::checkpoint(&path, "the saved exploration noise does not match train.n_envs"))?;
         let mut envs = Self::make_envs(&cfg, &worlds)?;
@@ -384,26 +421,14 @@ impl Trainer {
             .map_err(|e| Error::internal(format!("cannot serialise the training state: {e}")))?;
         bundle.insert("train.state", state);
         bundle.insert("train.config", config_to_toml(&self.cfg)?.into_bytes());
-        if self.cfg.train.save_replay {
-            bundle.insert("train.replay", self.replay.to_bytes());
-            if let Some(p) = &self.priorities {
-                bundle.insert("train.priorities", p.to_bytes());
-            }
-        }
+        add_replay(&mut bundle, self.cfg.train.save_replay, &self.replay, self.priorities.as_ref());
         bundle.write(&self.out.join(CHECKPOINT_FILE))
     }
 
     /// Adds where the run stopped to a numerical fault's message; other errors pass unchanged.
     /// Called before anything is written, so the last checkpoint on disk is the last good one.
     pub(super) fn stopped(&self, e: Error) -> Error {
-        let Error::Numerical(m) = e else { return e };
-        let path = self.out.join(CHECKPOINT_FILE);
-        let kept = if path.exists() {
-            format!("the last checkpoint, {}, is kept", path.display())
-        } else {
-            "it had not written a checkpoint yet".to_string()
-        };
-        Error::Numerical(format!("{m}; training stopped at step {} without saving; {kept}", self.state.steps))
+        stopped_at(&self.out, self.state.steps, e)
     }
 
     /// Remembers an evaluation and writes [`BEST_FILE`] when it beats the best so far (more
