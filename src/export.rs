@@ -75,6 +75,9 @@ pub struct PolicyCard {
     pub action_dim: usize,
     /// Lidar beams, right (negative) to left, radians relative to the heading.
     pub beam_angles_rad: Vec<f64>,
+    /// Rays a beam pools: each beam reads the nearest of this many rays at the centres of
+    /// equal slices of its sector (1: the ray at the beam's angle).
+    pub rays_per_beam: usize,
     /// A reading below this is reported as this, metres.
     pub lidar_min_range_m: f64,
     /// A beam that hits nothing reads this, metres.
@@ -110,6 +113,7 @@ pub fn policy_card(cfg: &ExperimentConfig, format: Format) -> PolicyCard {
         obs_dim: crate::env::obs_dim(beams),
         action_dim: crate::sim::robot::ACTION_DIM,
         beam_angles_rad: lidar.angles().to_vec(),
+        rays_per_beam: cfg.lidar.rays_per_beam,
         lidar_min_range_m: cfg.lidar.min_range,
         lidar_max_range_m: cfg.lidar.max_range,
         distance_scale_m: cfg.env.distance_scale,

@@ -114,6 +114,31 @@ fn lidar_scan_in_fe_matches_hand_computed_ranges() {
 }
 
 #[test]
+fn pooled_beams_see_a_post_between_two_beams() {
+    // A 0.2 m post 2 m away, 11.25 degrees left (it spans 8.4 to 14.1 degrees): between the
+    // paper's beams at 0 and 22.5 degrees, so one ray a beam misses it; with five rays a beam
+    // (4.5 degrees apart) beam 3's ray at 9 degrees and beam 4's at 13.5 catch it.
+    let (a, d) = (11.25f64.to_radians(), 2.0);
+    let post = Obstacle::Circle { center: [1.0 + d * a.cos(), 3.0 + d * a.sin()], radius: 0.1 };
+    let w = World::new("post", 6.0, 6.0, vec![post]).unwrap();
+    let pose = Pose::new(1.0, 3.0, 0.0);
+    let single = Lidar::new(LidarConfig::default()).scan(&w, &pose);
+    assert!(single.iter().all(|r| *r == 3.0), "{single:?}");
+    let pooled = Lidar::new(LidarConfig { rays_per_beam: 5, ..LidarConfig::default() });
+    assert_eq!(pooled.angles(), Lidar::new(LidarConfig::default()).angles());
+    let scan = pooled.scan(&w, &pose);
+    // Beam 3's sector [-11.25, 11.25] and beam 4's [11.25, 33.75] both reach the post, whose
+    // near side is 1.9 m away; every other beam sees the 6 m wide box beyond range.
+    for (i, r) in scan.iter().enumerate() {
+        if i == 3 || i == 4 {
+            assert!((1.89..2.0).contains(r), "beam {i}: {scan:?}");
+        } else {
+            assert_eq!(*r, 3.0, "beam {i}: {scan:?}");
+        }
+    }
+}
+
+#[test]
 fn lidar_clips_to_min_range_and_noise_is_seeded() {
     let w = fe();
     let cfg = LidarConfig { noise_std: 0.05, ..LidarConfig::default() };

@@ -3,6 +3,11 @@
 //! Defaults follow the paper (section V) and MathWorks' example behind it: 7 beams over
 //! [-3*pi/8, 3*pi/8] (about +-1.178 rad, pi/8 apart), readings clipped to [0.2, 3.0] m, and a
 //! beam that hits nothing reads the maximum range.
+//!
+//! A beam may read the nearest of several rays spread over its sector (`rays_per_beam`):
+//! real lidars cast hundreds of rays and navigation stacks pool them into a few bins by their
+//! minimum, so an obstacle narrower than the gap between two beams still shows. With one ray a
+//! beam (the default) a 0.15 m post falls between beams 10 degrees apart beyond 0.9 m.
 
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
@@ -16,6 +21,9 @@ use crate::validate::{self, Validate};
 
 /// Most beams a scan may have: beyond this the observation would dwarf everything else.
 pub const MAX_BEAMS: usize = 1_024;
+
+/// Most rays one beam may pool: beyond this a scan costs more than the rest of a step.
+pub const MAX_RAYS_PER_BEAM: usize = 64;
 
 /// `[lidar]`: beam layout, range limits and noise.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -33,11 +41,22 @@ pub struct LidarConfig {
     pub noise_std: Real,
     /// Seed of the noise stream, kept apart from every other random stream.
     pub noise_seed: u64,
+    /// Rays cast per beam, spread evenly over the beam's sector (the angle between two
+    /// neighbouring beams); the beam reads the nearest (paper: 1, the ray at its centre).
+    pub rays_per_beam: usize,
 }
 
 impl Default for LidarConfig {
     fn default() -> Self {
-        Self { beams: 7, half_angle: 1.178, min_range: 0.2, max_range: 3.0, noise_std: 0.0, noise_seed: 0 }
+        Self {
+            beams: 7,
+            half_angle: 1.178,
+            min_range: 0.2,
+            max_range: 3.0,
+            noise_std: 0.0,
+            noise_seed: 0,
+            rays_per_beam: 1,
+        }
     }
 }
 
@@ -55,8 +74,21 @@ impl Validate for LidarConfig {
             ));
         }
         validate::in_range("lidar.noise_std", self.noise_std, 0.0, 10.0)?;
+        validate::count_in_range("lidar.rays_per_beam", self.rays_per_beam, 1, MAX_RAYS_PER_BEAM)?;
         Ok(())
     }
+}
+
+/// The angles of the rays each beam pools: `per_beam` rays at the centres of equal slices of
+/// the beam's sector, so sectors tile the field of view without overlap. One ray a beam is
+/// the beam's own angle, exactly (the paper's scan, bit for bit).
+fn ray_angles(angles: &[Real], half_angle: Real, per_beam: usize) -> Vec<Real> {
+    if per_beam == 1 {
+        return angles.to_vec();
+    }
+    let sector = if angles.len() > 1 { 2.0 * half_angle / (angles.len() - 1) as Real } else { 2.0 * half_angle };
+    let slice = sector / per_beam as Real;
+    angles.iter().flat_map(|a| (0..per_beam).map(move |k| a - 0.5 * sector + (k as Real + 0.5) * slice)).collect()
 }
 
 /// A lidar with its beam angles precomputed (relative to the heading, radians).
@@ -65,6 +97,8 @@ pub struct Lidar {
     /// The configuration it was built from.
     pub config: LidarConfig,
     angles: Vec<Real>,
+    /// `rays_per_beam` ray angles a beam, beam after beam (equal to `angles` with one ray).
+    rays: Vec<Real>,
 }
 
 impl Lidar {
@@ -77,7 +111,8 @@ impl Lidar {
             let step = 2.0 * config.half_angle / (n - 1) as Real;
             (0..n).map(|i| -config.half_angle + i as Real * step).collect()
         };
-        Self { config, angles }
+        let rays = ray_angles(&angles, config.half_angle, config.rays_per_beam.max(1));
+        Self { config, angles, rays }
     }
 
     /// Beam angles relative to the heading, radians, from right (negative) to left.
@@ -98,8 +133,10 @@ impl Lidar {
         assert_eq!(out.len(), self.angles.len(), "scan buffer has the wrong length");
         let origin = pose.position();
         let (lo, hi) = (self.config.min_range, self.config.max_range);
-        for (r, a) in out.iter_mut().zip(&self.angles) {
-            let hit = world.cast_ray(&origin, pose.theta + a, hi).unwrap_or(hi);
+        let per_beam = self.rays.len() / self.angles.len();
+        for (r, rays) in out.iter_mut().zip(self.rays.chunks_exact(per_beam)) {
+            let hit =
+                rays.iter().map(|a| world.cast_ray(&origin, pose.theta + a, hi).unwrap_or(hi)).fold(hi, Real::min);
             *r = hit.clamp(lo, hi);
         }
     }
