@@ -278,3 +278,39 @@ fn the_generalist_policy_drives_with_its_own_lidar() {
     let (_, cfg) = prm_ddpg::experiment::load_policy(&std::path::Path::new(policy).join("best.bin")).unwrap();
     assert_eq!(cfg.lidar.beams, 36);
 }
+
+/// `nav.drivable_roadmap` (PRM-RL): the policy's methods plan on the same roadmap with the
+/// edges it fails dropped, the other methods keep the roadmap whole, and it repeats exactly.
+#[test]
+fn drivable_roadmaps_change_only_the_policy_methods_plans() {
+    let dir = tempfile::tempdir().unwrap();
+    let checked = write(dir.path(), "drivable.toml", "[nav]\ndrivable_roadmap = true\ndrivable_rollouts = 2\n");
+    let run = |name: &str, config: Option<&str>| {
+        let out = dir.path().join(name);
+        let mut args = vec!["eval", "--checkpoint", SHIPPED, "--map", "se", "--scenarios", "4", "--seed", "5"];
+        args.extend(["--methods", "prm-ddpg,prm", "--no-figures", "--out", out.to_str().unwrap()]);
+        if let Some(c) = config {
+            args.extend(["--config", c]);
+        }
+        succeeds(&args);
+        let doc = json(&out, "results.json");
+        let records = doc["records"].as_array().unwrap().clone();
+        let pick = |m: &str, key: &str| -> Vec<serde_json::Value> {
+            records.iter().filter(|r| r["method"] == m).map(|r| r[key].clone()).collect()
+        };
+        assert!(pick("prm", "edges_checked").iter().all(|c| c.is_null()));
+        let checked = pick("prm-ddpg", "edges_checked");
+        match config {
+            None => assert!(checked.iter().all(|c| c.is_null())),
+            Some(_) => assert!(checked.iter().all(|c| c.as_u64().is_some_and(|n| n > 0)), "{checked:?}"),
+        }
+        (pick("prm", "planned_length"), pick("prm-ddpg", "planned_length"), pick("prm-ddpg", "driven_length"))
+    };
+    let (prm_plain, _, _) = run("plain", None);
+    let (prm_checked, policy_a, driven_a) = run("checked-a", Some(&checked));
+    let (_, policy_b, driven_b) = run("checked-b", Some(&checked));
+    assert_eq!(prm_plain, prm_checked, "pure pursuit's PRM must not see the policy's check");
+    assert_eq!(policy_a.len(), 4);
+    assert!(policy_a.iter().all(|l| l.as_f64().is_some()), "every case planned: {policy_a:?}");
+    assert_eq!((policy_a, driven_a), (policy_b, driven_b), "the same eval must repeat exactly");
+}

@@ -563,3 +563,40 @@ fn reference_handles_polygons_and_obstacles_on_the_wall() {
     // And no shortcut of it exists.
     assert!(shortcut(&w, R, &path, 10_000).length() >= path.length() - 1e-9);
 }
+
+/// PRM-RL's roadmap check (`Prm::query_drivable`): a path keeps only edges the local planner
+/// drives, each edge is asked at most once, and a planner that drives nothing ends the query
+/// within its check budget.
+#[test]
+fn drivable_prm_drops_the_edges_the_local_planner_fails() {
+    let m = load_map(FsPath::new("configs/maps/fe.toml")).unwrap();
+    let (s, g) = query(&m);
+    // A local planner that cannot drive any edge with an end point in a band across FE, 2 m
+    // wide: narrower than the 3 m connection distance, so edges can jump it.
+    let fails = |p: &Point| (9.0..11.0).contains(&p.x);
+    let mut asked = std::collections::HashSet::new();
+    let mut repeats = 0;
+    let mut r = rng(3);
+    let mut prm = Prm::build(&m.world, R, &PrmConfig::default(), &mut r);
+    let (plan, checks) = prm.query_drivable(&s, &g, &mut r, 1000, |a, b| {
+        if !asked.insert([a.x.to_bits(), a.y.to_bits(), b.x.to_bits(), b.y.to_bits()]) {
+            repeats += 1;
+        }
+        !(fails(a) || fails(b))
+    });
+    assert_eq!(repeats, 0, "an edge was driven twice");
+    assert_eq!(checks.checked, asked.len());
+    let path = plan.path.as_ref().unwrap_or_else(|| panic!("{} after {checks:?}", plan.status));
+    assert_valid(&m.world, path, &s, &g, "drivable prm");
+    assert!(path.points.iter().all(|p| !fails(p)), "a refused node is on the path: {:?}", path.points);
+    assert!(checks.dropped > 0, "the plain shortest route crosses the band: {checks:?}");
+    // The same roadmap without the check plans through the band.
+    let mut plain = Prm::build(&m.world, R, &PrmConfig::default(), &mut rng(3));
+    let through = plain.query(&s, &g, &mut rng(3)).path.expect("plain PRM solves FE");
+    assert!(through.points.iter().any(fails));
+    // Nothing drivable: the query gives up within its budget, as budget_exhausted.
+    let mut prm = Prm::build(&m.world, R, &PrmConfig::default(), &mut rng(3));
+    let (plan, checks) = prm.query_drivable(&s, &g, &mut rng(3), 25, |_, _| false);
+    assert_eq!(plan.status, PlanStatus::BudgetExhausted);
+    assert!(checks.checked <= 25, "{checks:?}");
+}

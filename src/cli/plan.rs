@@ -242,6 +242,7 @@ pub fn run(args: PlanArgs) -> Result<()> {
                     setup_time_s: 0.0,
                     graph: Vec::new(),
                     nodes: Vec::new(),
+                    drivable: None,
                 }
             }
             None => plan_once(args.planner, world, radius, &config, &start, &goal, &mut rng)?,

@@ -47,6 +47,21 @@ pub struct NavConfig {
     pub replan_progress: Real,
     /// Most replans in one drive (default 10). Range 1 to 10,000.
     pub max_replans: usize,
+    /// Roadmaps the policy can drive (PRM-RL, Faust et al. 2018; default false): a PRM path
+    /// for a policy method keeps an edge only where the policy alone, on the known map,
+    /// arrives from its start at its end from every one of `drivable_rollouts` headings;
+    /// failed edges leave the roadmap and PRM searches again. Only the edges of found paths
+    /// are driven (lazily), so a query costs a few rollouts, not one per edge.
+    pub drivable_roadmap: bool,
+    /// Rollouts an edge must all arrive in (default 3). Range 1 to 100.
+    pub drivable_rollouts: usize,
+    /// The rollouts start facing the edge's end and turned up to this far to either side,
+    /// spread evenly, degrees (default 30): a follower rarely arrives at a node facing the
+    /// next one. Range 0 to 180.
+    pub drivable_heading_deg: Real,
+    /// Most edges one query checks before it gives up as `budget_exhausted` (default 200).
+    /// Range 1 to 100,000.
+    pub drivable_max_checks: usize,
 }
 
 impl Default for NavConfig {
@@ -60,6 +75,10 @@ impl Default for NavConfig {
             replan_after_s: 10.0,
             replan_progress: 0.3,
             max_replans: 10,
+            drivable_roadmap: false,
+            drivable_rollouts: 3,
+            drivable_heading_deg: 30.0,
+            drivable_max_checks: 200,
         }
     }
 }
@@ -72,6 +91,9 @@ impl Validate for NavConfig {
         validate::in_range("nav.replan_after_s", self.replan_after_s, 0.1, 1e6)?;
         validate::in_range("nav.replan_progress", self.replan_progress, 0.0, 100.0)?;
         validate::count_in_range("nav.max_replans", self.max_replans, 1, 10_000)?;
+        validate::count_in_range("nav.drivable_rollouts", self.drivable_rollouts, 1, 100)?;
+        validate::in_range("nav.drivable_heading_deg", self.drivable_heading_deg, 0.0, 180.0)?;
+        validate::count_in_range("nav.drivable_max_checks", self.drivable_max_checks, 1, 100_000)?;
         Ok(())
     }
 }

@@ -24,14 +24,18 @@ use std::sync::Arc;
 use rand::Rng;
 
 use crate::config::ExperimentConfig;
-use crate::drive::{Dwa, LocalController, PolicyController, Replanner, Shielded, drive_waypoints_replanning, pursue};
+use crate::drive::{
+    DriveLimits, Dwa, LocalController, NavConfig, PolicyController, Replanner, Shielded, drive_waypoints_replanning,
+    pursue,
+};
 use crate::env::ScenarioConfig;
 use crate::error::{Error, Result};
 use crate::experiment::make_env;
-use crate::planning::{Path, Planned, PlannerKind, plan_once, reference_path};
+use crate::planning::{Path, Planned, PlannerKind, plan_once, plan_prm_drivable, reference_path};
 use crate::rl::Learner;
 use crate::rng;
 use crate::sim::geometry::{Point, Real};
+use crate::sim::outcome::Outcome;
 use crate::sim::robot::{DiffDrive, Pose};
 use crate::sim::world::World;
 
@@ -341,21 +345,31 @@ impl Evaluator {
     /// alone is deterministic, so it runs only for run 0.
     fn run_case(&self, slot: Slot, seed_index: u64, plan: &EvalPlan) -> Result<Vec<Run>> {
         let Slot { known, case, run, .. } = slot;
-        let mut prm: Option<Arc<Planned>> = None;
+        let (mut prm, mut drivable_prm): (Option<Arc<Planned>>, Option<Arc<Planned>>) = (None, None);
         let mut out = Vec::with_capacity(plan.methods.len());
         for &method in &plan.methods {
             if method.deterministic() && run > 0 {
                 continue;
             }
+            // With `nav.drivable_roadmap` the policy's methods plan on the same roadmap (the
+            // same stream) with the edges the policy fails dropped; the others keep it whole.
+            let checked = self.cfg.nav.drivable_roadmap && method.uses_policy();
             let planned = match method.planner() {
-                Some(PlannerKind::Prm) if prm.is_some() => prm.clone(),
+                Some(PlannerKind::Prm) if checked && drivable_prm.is_some() => drivable_prm.clone(),
+                Some(PlannerKind::Prm) if !checked && prm.is_some() => prm.clone(),
                 Some(kind) => {
                     // The reference draws nothing; its stream name does not matter.
                     let stream = if kind == PlannerKind::Prm { "eval-prm" } else { "eval-rrt" };
                     let mut rng = rng::stream(plan.seed, stream, seed_index);
-                    let p = Arc::new(self.plan(kind, known, case, &mut rng)?);
-                    if kind == PlannerKind::Prm {
-                        prm = Some(p.clone());
+                    let p = Arc::new(if checked && kind == PlannerKind::Prm {
+                        self.plan_drivable(known, case, &mut rng)?
+                    } else {
+                        self.plan(kind, known, case, &mut rng)?
+                    });
+                    match (kind, checked) {
+                        (PlannerKind::Prm, true) => drivable_prm = Some(p.clone()),
+                        (PlannerKind::Prm, false) => prm = Some(p.clone()),
+                        _ => {}
                     }
                     Some(p)
                 }
@@ -387,6 +401,63 @@ impl Evaluator {
         plan_once(kind, known, radius, &self.cfg.planner, &case.start.position(), &case.goal, rng)
     }
 
+    /// PRM for the policy's methods with `nav.drivable_roadmap`: a path whose every edge the
+    /// policy drives on the known map ([`crate::planning::plan_prm_drivable`]).
+    fn plan_drivable<R: Rng + ?Sized>(&self, known: &Arc<World>, case: &Case, rng: &mut R) -> Result<Planned> {
+        let Some(agent) = &self.agent else {
+            return Err(Error::Usage(
+                "nav.drivable_roadmap checks roadmap edges with the policy: pass --checkpoint DIR".into(),
+            ));
+        };
+        let radius = self.planning_radius();
+        let mut failure = None;
+        let (planned, _) = plan_prm_drivable(
+            known,
+            radius,
+            &self.cfg.planner,
+            &case.start.position(),
+            &case.goal,
+            rng,
+            self.cfg.nav.drivable_max_checks,
+            |a, b| match self.edge_drivable(agent, known, a, b) {
+                Ok(ok) => ok,
+                Err(e) => {
+                    failure.get_or_insert(e);
+                    false
+                }
+            },
+        );
+        match failure {
+            Some(e) => Err(e),
+            None => Ok(planned),
+        }
+    }
+
+    /// Whether the policy alone, on the known map, drives from `a` to `b` from every one of
+    /// `nav.drivable_rollouts` headings spread over `nav.drivable_heading_deg` either side of
+    /// the edge's direction, within three times the edge's driving time plus 5 s.
+    fn edge_drivable(&self, agent: &Learner, known: &Arc<World>, a: &Point, b: &Point) -> Result<bool> {
+        let nav = NavConfig { replan: false, ..self.cfg.nav.clone() };
+        let time_limit_s = 3.0 * (b - a).norm() / self.robot.config.v_max + 5.0;
+        let limits = DriveLimits { time_limit_s, ..self.cfg.drive.clone() };
+        let n = nav.drivable_rollouts;
+        let spread = nav.drivable_heading_deg.to_radians();
+        for k in 0..n {
+            let turn = if n == 1 { 0.0 } else { -spread + 2.0 * spread * k as Real / (n - 1) as Real };
+            let start = Pose::new(a.x, a.y, angle_to(a, b) + turn);
+            let mut env = make_env(&self.cfg, known.clone())?;
+            let mut policy = PolicyController::new(env.obs_dim(), |obs: &[f32]| {
+                let a = agent.act(obs, 1)?;
+                Ok([a[0], a[1]])
+            });
+            let wd = drive_waypoints_replanning(&mut env, known, &[*b], start, &nav, &limits, &mut policy, None)?;
+            if wd.drive.outcome != Outcome::Arrived {
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    }
+
     /// Drives one method on a case and measures the drive; `replan_seed` seeds the planner a
     /// stuck waypoint follower asks again (`nav.replan`).
     fn drive(&self, method: Method, slot: Slot, planned: Option<Arc<Planned>>, replan_seed: u64) -> Result<Run> {
@@ -412,6 +483,8 @@ impl Evaluator {
             escapes: None,
             overrides: None,
             replans: None,
+            edges_checked: planned.as_ref().and_then(|p| p.drivable).map(|c| c.checked),
+            edges_dropped: planned.as_ref().and_then(|p| p.drivable).map(|c| c.dropped),
             planning_time_s: planned.as_ref().map(|p| p.total_time_s()),
         };
         if method.planner().is_some() && path.is_none() {

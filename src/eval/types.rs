@@ -259,6 +259,12 @@ pub struct RunRecord {
     /// Routes planned again when stuck (`nav.replan`), for the waypoint followers.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub replans: Option<usize>,
+    /// Roadmap edges the policy drove to check them, and of those the ones it failed and PRM
+    /// dropped (`nav.drivable_roadmap`), for the policy's PRM methods.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub edges_checked: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub edges_dropped: Option<usize>,
     /// Planner wall-clock time, seconds (roadmap build included). Not part of the
     /// deterministic report: written to `timing.json`.
     #[serde(skip)]

@@ -39,7 +39,7 @@ pub use config::{PlannerConfig, SmoothingConfig};
 pub use ga::{Ga, GaConfig};
 pub use path::{CornerConfig, Path, PathMetrics, count_corners, simplify_rdp};
 pub use plan::{Plan, PlanStatus, check_query};
-pub use prm::{Prm, PrmConfig};
+pub use prm::{DrivableChecks, Prm, PrmConfig};
 pub use reference::{ReferenceConfig, reference_path, reference_path_outlines};
 pub use rrt::{RrtConfig, RrtPlan, Tree, rrt};
 pub use shortcut::shortcut;
@@ -140,6 +140,8 @@ pub struct Planned {
     pub graph: Vec<(Point, Point)>,
     /// Roadmap nodes (empty for the others).
     pub nodes: Vec<Point>,
+    /// What the local planner's edge checks did ([`plan_prm_drivable`] only).
+    pub drivable: Option<DrivableChecks>,
 }
 
 impl Planned {
@@ -163,7 +165,7 @@ pub fn plan_once<R: Rng + ?Sized>(
     goal: &Point,
     rng: &mut R,
 ) -> Result<Planned> {
-    let (mut plan, setup_time_s, graph, nodes) = match kind {
+    let (plan, setup_time_s, graph, nodes) = match kind {
         PlannerKind::Prm => {
             let mut prm = Prm::build(world, radius, &config.prm, rng);
             let plan = prm.query(start, goal, rng);
@@ -201,6 +203,46 @@ pub fn plan_once<R: Rng + ?Sized>(
             ));
         }
     };
+    Ok(finish(kind, plan, world, radius, config, setup_time_s, graph, nodes))
+}
+
+/// PRM as [`plan_once`] runs it, keeping a path only where `drivable(a, b)` says the local
+/// planner drives each edge ([`Prm::query_drivable`], PRM-RL); at most `max_checks` edges
+/// are checked. The roadmap drawn is the one left after the failed edges were dropped.
+#[allow(clippy::too_many_arguments)]
+pub fn plan_prm_drivable<R, F>(
+    world: &World,
+    radius: Real,
+    config: &PlannerConfig,
+    start: &Point,
+    goal: &Point,
+    rng: &mut R,
+    max_checks: usize,
+    drivable: F,
+) -> (Planned, DrivableChecks)
+where
+    R: Rng + ?Sized,
+    F: FnMut(&Point, &Point) -> bool,
+{
+    let mut prm = Prm::build(world, radius, &config.prm, rng);
+    let (plan, checks) = prm.query_drivable(start, goal, rng, max_checks, drivable);
+    let planned =
+        finish(PlannerKind::Prm, plan, world, radius, config, prm.build_time_s(), prm.edges(), prm.nodes().to_vec());
+    (Planned { drivable: Some(checks), ..planned }, checks)
+}
+
+/// Smooths a found path when `config.smoothing.enabled` and wraps up a planner run.
+#[allow(clippy::too_many_arguments)]
+fn finish(
+    kind: PlannerKind,
+    mut plan: Plan,
+    world: &World,
+    radius: Real,
+    config: &PlannerConfig,
+    setup_time_s: Real,
+    graph: Vec<(Point, Point)>,
+    nodes: Vec<Point>,
+) -> Planned {
     let raw_length = plan.path.as_ref().map(Path::length);
     if config.smoothing.enabled
         && let Some(path) = &plan.path
@@ -210,5 +252,5 @@ pub fn plan_once<R: Rng + ?Sized>(
         plan.planning_time_s += t.elapsed().as_secs_f64();
         plan.path = Some(smooth);
     }
-    Ok(Planned { kind, plan, raw_length, setup_time_s, graph, nodes })
+    Planned { kind, plan, raw_length, setup_time_s, graph, nodes, drivable: None }
 }

@@ -7,6 +7,7 @@
 //! `clearQuery`. A failed query grows the roadmap in batches up to a node limit before it gives
 //! up, and the added nodes stay for later queries.
 
+use std::collections::{HashMap, HashSet};
 use std::time::Instant;
 
 use rand::Rng;
@@ -94,6 +95,27 @@ pub struct Prm<'w> {
     drawn: u64,
     accepted: u64,
     build_time_s: Real,
+    /// Edges a local planner failed to drive ([`Prm::query_drivable`]), either direction: a
+    /// query never links its start or goal along one, and roadmap edges among them are gone.
+    banned: HashSet<EdgeKey>,
+}
+
+/// An undirected edge by the exact bits of its end points, smaller first.
+type EdgeKey = [u64; 4];
+
+fn edge_key(a: &Point, b: &Point) -> EdgeKey {
+    let (a, b) = ([a.x.to_bits(), a.y.to_bits()], [b.x.to_bits(), b.y.to_bits()]);
+    let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+    [lo[0], lo[1], hi[0], hi[1]]
+}
+
+/// What [`Prm::query_drivable`] did besides planning.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DrivableChecks {
+    /// Edges the local planner was asked to drive.
+    pub checked: usize,
+    /// Of those, the edges it failed and the roadmap dropped.
+    pub dropped: usize,
 }
 
 impl<'w> Prm<'w> {
@@ -117,6 +139,7 @@ impl<'w> Prm<'w> {
             drawn: 0,
             accepted: 0,
             build_time_s: 0.0,
+            banned: HashSet::new(),
         };
         prm.grow(config.nodes, rng);
         prm.build_time_s = started.elapsed().as_secs_f64();
@@ -214,7 +237,10 @@ impl<'w> Prm<'w> {
     /// Links `p` (node index `at`) to its free neighbours; returns the neighbours linked.
     fn link(&mut self, p: &Point, at: usize, near: &mut Vec<u32>, scratch: &mut Vec<(Real, u32)>) {
         self.candidates(p, self.nodes.len(), scratch, near);
-        near.retain(|&j| (j as usize) < at && self.world.segment_free(p, &self.nodes[j as usize], self.radius));
+        near.retain(|&j| {
+            let q = &self.nodes[j as usize];
+            (j as usize) < at && self.world.segment_free(p, q, self.radius) && !self.banned.contains(&edge_key(p, q))
+        });
         for &j in near.iter() {
             let d = (p - self.nodes[j as usize]).norm();
             self.adj[at].push((j, d));
@@ -233,7 +259,10 @@ impl<'w> Prm<'w> {
         self.link(start, n, &mut near_s, &mut scratch);
         self.link(goal, n + 1, &mut near_g, &mut scratch);
         // Start and goal count as nodes of the roadmap: linked directly when close and visible.
-        if (start - goal).norm() <= self.connection_radius(n + 2) && self.world.segment_free(start, goal, self.radius) {
+        if (start - goal).norm() <= self.connection_radius(n + 2)
+            && self.world.segment_free(start, goal, self.radius)
+            && !self.banned.contains(&edge_key(start, goal))
+        {
             let d = (start - goal).norm();
             self.adj[n].push((n as u32 + 1, d));
             self.adj[n + 1].push((n as u32, d));
@@ -271,6 +300,80 @@ impl<'w> Prm<'w> {
             if self.grow(self.config.growth_batch, rng) == 0 {
                 return Plan::failed(PlanStatus::BudgetExhausted, started, self.nodes.len());
             }
+        }
+    }
+
+    /// Plans like [`Prm::query`], but keeps a path only where the local planner can drive each
+    /// of its edges: PRM-RL (Faust et al. 2018), which builds roadmaps whose edges the policy
+    /// is known to follow. The edges are checked lazily, as Lazy PRM (Bohlen and Kavraki 2000)
+    /// checks collisions: only those of a found path, each at most once; a failed edge leaves
+    /// the roadmap and the query searches again, so a roadmap of a few hundred edges costs a
+    /// handful of rollouts rather than one per edge.
+    ///
+    /// `drivable(a, b)` answers whether the local planner drives from `a` to `b`. At most
+    /// `max_checks` edges are checked; past that (or past the time limit) the query reports
+    /// `budget_exhausted`.
+    pub fn query_drivable<R, F>(
+        &mut self,
+        start: &Point,
+        goal: &Point,
+        rng: &mut R,
+        max_checks: usize,
+        mut drivable: F,
+    ) -> (Plan, DrivableChecks)
+    where
+        R: Rng + ?Sized,
+        F: FnMut(&Point, &Point) -> bool,
+    {
+        let started = Instant::now();
+        let mut verdicts: HashMap<EdgeKey, bool> = HashMap::new();
+        let mut checks = DrivableChecks::default();
+        loop {
+            let plan = self.query(start, goal, rng);
+            let Some(path) = &plan.path else {
+                return (Plan { planning_time_s: started.elapsed().as_secs_f64(), ..plan }, checks);
+            };
+            let mut failed = None;
+            for w in path.points.windows(2) {
+                let key = edge_key(&w[0], &w[1]);
+                let ok = match verdicts.get(&key) {
+                    Some(&ok) => ok,
+                    None if checks.checked >= max_checks => {
+                        return (Plan::failed(PlanStatus::BudgetExhausted, started, self.nodes.len()), checks);
+                    }
+                    None => {
+                        checks.checked += 1;
+                        let ok = drivable(&w[0], &w[1]);
+                        verdicts.insert(key, ok);
+                        ok
+                    }
+                };
+                if !ok {
+                    failed = Some((w[0], w[1]));
+                    break;
+                }
+            }
+            let Some((a, b)) = failed else {
+                return (Plan { planning_time_s: started.elapsed().as_secs_f64(), ..plan }, checks);
+            };
+            checks.dropped += 1;
+            self.ban(&a, &b);
+            if started.elapsed().as_secs_f64() >= self.config.time_limit_s {
+                return (Plan::failed(PlanStatus::BudgetExhausted, started, self.nodes.len()), checks);
+            }
+        }
+    }
+
+    /// Drops the edge from `a` to `b` for good: from the adjacency where both are roadmap
+    /// nodes (every node at either point: a roadmap may hold one point twice), and from every
+    /// later query's links where one is a start or goal.
+    fn ban(&mut self, a: &Point, b: &Point) {
+        let key = edge_key(a, b);
+        self.banned.insert(key);
+        let at = |p: &Point| -> Vec<usize> { (0..self.nodes.len()).filter(|&i| self.nodes[i] == *p).collect() };
+        for i in at(a).into_iter().chain(at(b)) {
+            let nodes = &self.nodes;
+            self.adj[i].retain(|&(k, _)| edge_key(&nodes[i], &nodes[k as usize]) != key);
         }
     }
 }
