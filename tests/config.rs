@@ -35,6 +35,10 @@ fn shipped_configs_load_and_resolve_maps() {
     // The planner settings for cluttered worlds.
     let clutter = ExperimentConfig::load(Path::new("configs/eval-clutter.toml")).unwrap();
     assert_eq!((clutter.planner.margin, clutter.planner.prm.nodes), (0.05, 300));
+    // The same with roadmaps the policy can drive: only the follower differs.
+    let drivable = ExperimentConfig::load(Path::new("configs/eval-clutter-drivable.toml")).unwrap();
+    assert_eq!(drivable.planner, clutter.planner);
+    assert!(drivable.nav.drivable_roadmap && drivable.nav.switch_radius == 0.2);
     // Every key is optional: an empty file is the defaults.
     assert_eq!(load_text(""), "");
 }
@@ -45,6 +49,10 @@ fn bad_values_name_file_key_and_range() {
     assert!(e.contains("exp.toml") && e.contains("lidar.beams = 0: must be at least 1"), "{e}");
     let e = load_text("[lidar]\nmin_range = 3.0\nmax_range = 2.0\n");
     assert!(e.contains("lidar.max_range = 2: must be greater than lidar.min_range"), "{e}");
+    let e = load_text("[lidar]\nrays_per_beam = 0\n");
+    assert!(e.contains("lidar.rays_per_beam = 0: must be at least 1"), "{e}");
+    let e = load_text("[nav]\ndrivable_rollouts = 0\n");
+    assert!(e.contains("nav.drivable_rollouts = 0: must be at least 1"), "{e}");
     let e = load_text("[robot]\nradius = -1\n");
     assert!(e.contains("robot.radius = -1"), "{e}");
     let e = load_text("[scenario]\nmin_distance = 5\nmax_distance = 2\n");
