@@ -446,10 +446,7 @@ impl Evaluator {
             let turn = if n == 1 { 0.0 } else { -spread + 2.0 * spread * k as Real / (n - 1) as Real };
             let start = Pose::new(a.x, a.y, angle_to(a, b) + turn);
             let mut env = make_env(&self.cfg, known.clone())?;
-            let mut policy = PolicyController::new(env.obs_dim(), |obs: &[f32]| {
-                let a = agent.act(obs, 1)?;
-                Ok([a[0], a[1]])
-            });
+            let mut policy = policy_controller(agent, env.obs_dim());
             let wd = drive_waypoints_replanning(&mut env, known, &[*b], start, &nav, &limits, &mut policy, None)?;
             if wd.drive.outcome != Outcome::Arrived {
                 return Ok(false);
@@ -524,10 +521,7 @@ impl Evaluator {
                     _ => path.as_ref().map(|p| p.points.clone()).unwrap_or_default(),
                 };
                 let mut env = make_env(&self.cfg, actual.clone())?;
-                let policy = PolicyController::new(env.obs_dim(), |obs: &[f32]| {
-                    let a = agent.act(obs, 1)?;
-                    Ok([a[0], a[1]])
-                });
+                let policy = policy_controller(agent, env.obs_dim());
                 let mut replan = self.replanner(replan_seed);
                 let replanner = (!method.policy_alone() && nav.replan)
                     .then(|| Replanner { plan: &mut replan, start_clearance: self.planning_radius() });
@@ -573,6 +567,14 @@ impl Evaluator {
         }
         Ok(Run { record, planned, trajectory: drive.trajectory })
     }
+}
+
+/// The policy as a local controller: one deterministic action per observation.
+fn policy_controller(agent: &Learner, obs_dim: usize) -> PolicyController<impl FnMut(&[f32]) -> Result<[f32; 2]> + '_> {
+    PolicyController::new(obs_dim, move |obs: &[f32]| {
+        let a = agent.act(obs, 1)?;
+        Ok([a[0], a[1]])
+    })
 }
 
 fn angle_to(a: &Point, b: &Point) -> Real {
