@@ -56,6 +56,7 @@ fn onnx_runs_in_tract_as_the_actor_does() {
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("actor.json")).unwrap()).unwrap();
     assert_eq!(card["obs_dim"], d);
     assert_eq!(card["beam_angles_rad"].as_array().unwrap().len(), d - 4);
+    assert_eq!(card["rays_per_beam"], 1, "the shipped policy reads one ray a beam");
     assert_eq!(card["control_period_s"], 0.1);
 }
 
