@@ -435,11 +435,14 @@ impl Evaluator {
 
     /// Whether the policy alone, on the known map, drives from `a` to `b` from every one of
     /// `nav.drivable_rollouts` headings spread over `nav.drivable_heading_deg` either side of
-    /// the edge's direction, within three times the edge's driving time plus 5 s.
+    /// the edge's direction, within three times the edge's driving time plus 5 s. It must come
+    /// as close to `b` as the follower needs to switch to the next waypoint (or as the goal
+    /// tolerance, if tighter): BARN's 1 m success radius is for the goal, not for every node.
     fn edge_drivable(&self, agent: &Learner, known: &Arc<World>, a: &Point, b: &Point) -> Result<bool> {
         let nav = NavConfig { replan: false, ..self.cfg.nav.clone() };
         let time_limit_s = 3.0 * (b - a).norm() / self.robot.config.v_max + 5.0;
-        let limits = DriveLimits { time_limit_s, ..self.cfg.drive.clone() };
+        let goal_tolerance = self.cfg.drive.goal_tolerance.min(nav.switch_radius);
+        let limits = DriveLimits { time_limit_s, goal_tolerance, ..self.cfg.drive.clone() };
         let n = nav.drivable_rollouts;
         let spread = nav.drivable_heading_deg.to_radians();
         for k in 0..n {
