@@ -28,7 +28,7 @@ use crate::drive::{
     DriveLimits, Dwa, LocalController, NavConfig, PolicyController, Replanner, Shielded, drive_waypoints_replanning,
     pursue,
 };
-use crate::env::ScenarioConfig;
+use crate::env::{ProgressMetric, ScenarioConfig};
 use crate::error::{Error, Result};
 use crate::experiment::make_env;
 use crate::planning::{Path, Planned, PlannerKind, plan_once, plan_prm_drivable, reference_path};
@@ -410,8 +410,13 @@ impl Evaluator {
             ));
         };
         let radius = self.planning_radius();
+        // The rollouts read no reward: with Euclidean progress no environment rasterises the
+        // geodesic grid of the map (one per rollout otherwise); what the policy senses and
+        // how it drives are the same.
+        let mut rollout_cfg = self.cfg.clone();
+        rollout_cfg.reward.progress_metric = ProgressMetric::Euclidean;
         let mut failure = None;
-        let (planned, _) = plan_prm_drivable(
+        let planned = plan_prm_drivable(
             known,
             radius,
             &self.cfg.planner,
@@ -419,7 +424,7 @@ impl Evaluator {
             &case.goal,
             rng,
             self.cfg.nav.drivable_max_checks,
-            |a, b| match self.edge_drivable(agent, known, a, b) {
+            |a, b| match self.edge_drivable(&rollout_cfg, agent, known, a, b) {
                 Ok(ok) => ok,
                 Err(e) => {
                     failure.get_or_insert(e);
@@ -438,17 +443,24 @@ impl Evaluator {
     /// the edge's direction, within three times the edge's driving time plus 5 s. It must come
     /// as close to `b` as the follower needs to switch to the next waypoint (or as the goal
     /// tolerance, if tighter): BARN's 1 m success radius is for the goal, not for every node.
-    fn edge_drivable(&self, agent: &Learner, known: &Arc<World>, a: &Point, b: &Point) -> Result<bool> {
-        let nav = NavConfig { replan: false, ..self.cfg.nav.clone() };
+    fn edge_drivable(
+        &self,
+        cfg: &ExperimentConfig,
+        agent: &Learner,
+        known: &Arc<World>,
+        a: &Point,
+        b: &Point,
+    ) -> Result<bool> {
+        let nav = NavConfig { replan: false, ..cfg.nav.clone() };
         let time_limit_s = 3.0 * (b - a).norm() / self.robot.config.v_max + 5.0;
-        let goal_tolerance = self.cfg.drive.goal_tolerance.min(nav.switch_radius);
-        let limits = DriveLimits { time_limit_s, goal_tolerance, ..self.cfg.drive.clone() };
+        let goal_tolerance = cfg.drive.goal_tolerance.min(nav.switch_radius);
+        let limits = DriveLimits { time_limit_s, goal_tolerance, ..cfg.drive.clone() };
         let n = nav.drivable_rollouts;
         let spread = nav.drivable_heading_deg.to_radians();
         for k in 0..n {
             let turn = if n == 1 { 0.0 } else { -spread + 2.0 * spread * k as Real / (n - 1) as Real };
             let start = Pose::new(a.x, a.y, angle_to(a, b) + turn);
-            let mut env = make_env(&self.cfg, known.clone())?;
+            let mut env = make_env(cfg, known.clone())?;
             let mut policy = policy_controller(agent, env.obs_dim());
             let wd = drive_waypoints_replanning(&mut env, known, &[*b], start, &nav, &limits, &mut policy, None)?;
             if wd.drive.outcome != Outcome::Arrived {

@@ -208,7 +208,8 @@ pub fn plan_once<R: Rng + ?Sized>(
 
 /// PRM as [`plan_once`] runs it, keeping a path only where `drivable(a, b)` says the local
 /// planner drives each edge ([`Prm::query_drivable`], PRM-RL); at most `max_checks` edges
-/// are checked. The roadmap drawn is the one left after the failed edges were dropped.
+/// are checked, and [`Planned::drivable`] counts them. The roadmap drawn is the one left after
+/// the failed edges were dropped.
 #[allow(clippy::too_many_arguments)]
 pub fn plan_prm_drivable<R, F>(
     world: &World,
@@ -219,7 +220,7 @@ pub fn plan_prm_drivable<R, F>(
     rng: &mut R,
     max_checks: usize,
     drivable: F,
-) -> (Planned, DrivableChecks)
+) -> Planned
 where
     R: Rng + ?Sized,
     F: FnMut(&Point, &Point) -> bool,
@@ -228,7 +229,7 @@ where
     let (plan, checks) = prm.query_drivable(start, goal, rng, max_checks, drivable);
     let planned =
         finish(PlannerKind::Prm, plan, world, radius, config, prm.build_time_s(), prm.edges(), prm.nodes().to_vec());
-    (Planned { drivable: Some(checks), ..planned }, checks)
+    Planned { drivable: Some(checks), ..planned }
 }
 
 /// Smooths a found path when `config.smoothing.enabled` and wraps up a planner run.
