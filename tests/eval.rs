@@ -314,3 +314,42 @@ fn drivable_roadmaps_change_only_the_policy_methods_plans() {
     assert!(policy_a.iter().all(|l| l.as_f64().is_some()), "every case planned: {policy_a:?}");
     assert_eq!((policy_a, driven_a), (policy_b, driven_b), "the same eval must repeat exactly");
 }
+
+/// `planner.fallback_margins`: a gap the robot fits through but the margin closes gets a plan
+/// with the fallback margin, which `results.json` records; without fallbacks it gets none.
+#[test]
+fn fallback_margins_plan_through_a_gap_the_margin_closes() {
+    let dir = tempfile::tempdir().unwrap();
+    // A wall across the room with a gap 0.56 m wide: the 0.4 m robot fits, the robot plus the
+    // default 0.15 m margin does not.
+    let map = write(
+        dir.path(),
+        "gap.toml",
+        "width = 6.0\nheight = 4.0\nstart = [1.0, 2.0]\ngoal = [5.0, 2.0]\n\
+         [[obstacles]]\nrect = { min = [2.9, 0.0], max = [3.1, 1.72] }\n\
+         [[obstacles]]\nrect = { min = [2.9, 2.28], max = [3.1, 4.0] }\n",
+    );
+    let relaxed = write(dir.path(), "relaxed.toml", "[planner]\nfallback_margins = [0.1, 0.0]\n");
+    let run = |name: &str, config: Option<&str>| {
+        let out = dir.path().join(name);
+        let mut args = vec!["eval", "--map", &map, "--methods", "prm,prm-dwa", "--runs", "2", "--no-figures"];
+        args.extend(["--out", out.to_str().unwrap()]);
+        if let Some(c) = config {
+            args.extend(["--config", c]);
+        }
+        succeeds(&args);
+        json(&out, "results.json")["records"].as_array().unwrap().clone()
+    };
+    let strict = run("strict", None);
+    assert_eq!(strict.len(), 4);
+    for r in &strict {
+        assert_eq!(r["outcome"], "no_plan", "{r}");
+        assert_eq!(r["plan_margin"].as_f64(), Some(0.15), "{r}");
+    }
+    let relaxed = run("relaxed", Some(&relaxed));
+    for r in &relaxed {
+        assert_eq!(r["plan_status"], "solved", "{r}");
+        assert_eq!(r["plan_margin"].as_f64(), Some(0.0), "{r}");
+    }
+    assert!(relaxed.iter().any(|r| r["outcome"] == "success"), "{relaxed:?}");
+}

@@ -488,6 +488,79 @@ fn planner_config_rejects_bad_values() {
     c.aco.tau_min = c.aco.tau_max * 2.0;
     assert!(c.validate().unwrap_err().to_string().contains("planner.aco.tau_min"));
     assert!(toml::from_str::<PlannerConfig>("[aco]\nant = 5\n").is_err());
+    // Fallback margins must shrink below the margin, largest first, and stay few.
+    for bad in [vec![0.15], vec![0.0, 0.05], vec![-0.1], vec![0.1; 9]] {
+        let c = PlannerConfig { fallback_margins: bad.clone(), ..PlannerConfig::default() };
+        let e = c.validate().expect_err(&format!("{bad:?} accepted")).to_string();
+        assert!(e.contains("planner.fallback_margins"), "{e}");
+    }
+    let c = PlannerConfig { fallback_margins: vec![0.05, 0.0], ..PlannerConfig::default() };
+    assert!(c.validate().is_ok());
+    assert_eq!(c.margins().collect::<Vec<_>>(), vec![0.15, 0.05, 0.0]);
+    assert_eq!(c.smallest_margin(), 0.0);
+}
+
+/// A wall across a 6 m x 4 m room with one gap 0.56 m wide: room for the robot's 0.4 m disc,
+/// none for it plus a margin of 0.1 m or more.
+fn narrow_gap() -> World {
+    let rect = |a: [Real; 2], b: [Real; 2]| Obstacle::Rect { min: a, max: b };
+    World::new("gap", 6.0, 4.0, vec![rect([2.9, 0.0], [3.1, 1.72]), rect([2.9, 2.28], [3.1, 4.0])]).unwrap()
+}
+
+/// With fallback margins a query the margin closes is planned with the largest fallback that
+/// opens it, is timed over both attempts, and keeps a valid path for the robot itself; a
+/// query the margin leaves open keeps the margin; without fallbacks the gap stays closed.
+#[test]
+fn fallback_margins_open_a_gap_only_the_robot_fits() {
+    let world = narrow_gap();
+    let (s, g) = (Point::new(1.0, 2.0), Point::new(5.0, 2.0));
+    let strict = PlannerConfig::default();
+    let relaxed = PlannerConfig { fallback_margins: vec![0.1, 0.0], ..PlannerConfig::default() };
+    for kind in [PlannerKind::Prm, PlannerKind::Rrt, PlannerKind::Astar] {
+        let mut attempts = Vec::new();
+        let out = plan_relaxing(kind, &relaxed, R, |radius| {
+            attempts.push(radius);
+            plan_once(kind, &world, radius, &relaxed, &s, &g, &mut rng(1))
+        })
+        .unwrap();
+        let path = out.plan.path.as_ref().unwrap_or_else(|| panic!("{kind}: {}", out.plan.status));
+        assert_valid(&world, path, &s, &g, &format!("{kind} relaxed"));
+        assert_eq!(out.margin, Some(0.0), "{kind}: attempts {attempts:?}");
+        assert_eq!(attempts.len(), 3, "{kind}: {attempts:?}");
+        assert!((attempts[0] - (R + 0.15)).abs() < 1e-12 && (attempts[2] - R).abs() < 1e-12);
+        let strict_out =
+            plan_relaxing(kind, &strict, R, |radius| plan_once(kind, &world, radius, &strict, &s, &g, &mut rng(1)))
+                .unwrap();
+        assert!(!strict_out.plan.status.is_solved(), "{kind} planned through a gap narrower than its margin");
+        assert_eq!(strict_out.margin, Some(0.15));
+    }
+    // Timing sums the attempts: a planner that takes a known time per attempt.
+    let mut calls = 0;
+    let timed = plan_relaxing(PlannerKind::Prm, &relaxed, R, |radius| {
+        calls += 1;
+        let mut p = plan_once(PlannerKind::Prm, &world, radius, &relaxed, &s, &g, &mut rng(1))?;
+        p.setup_time_s = 1.0;
+        p.plan.planning_time_s = 2.0;
+        Ok(p)
+    })
+    .unwrap();
+    assert_eq!((calls, timed.setup_time_s, timed.plan.planning_time_s), (3, 3.0, 6.0));
+    // Open room: the first attempt, with the full margin.
+    let open = World::new("open", 6.0, 4.0, Vec::new()).unwrap();
+    let mut calls = 0;
+    let out = plan_relaxing(PlannerKind::Prm, &relaxed, R, |radius| {
+        calls += 1;
+        plan_once(PlannerKind::Prm, &open, radius, &relaxed, &s, &g, &mut rng(1))
+    })
+    .unwrap();
+    assert_eq!((calls, out.margin), (1, Some(0.15)));
+    // The reference plans for the robot itself: once, margin 0.
+    let reference = plan_relaxing(PlannerKind::Reference, &relaxed, R, |radius| {
+        plan_once(PlannerKind::Reference, &world, radius, &relaxed, &s, &g, &mut rng(1))
+    })
+    .unwrap();
+    assert_eq!(reference.margin, Some(0.0));
+    assert!(reference.plan.status.is_solved());
 }
 
 /// GA and ACO search the 8-connected grid A* searches: on an open map and on FE their paths

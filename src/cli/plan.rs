@@ -14,7 +14,7 @@ use crate::env::grid_task::plan_with_policy;
 use crate::error::{Error, Result};
 use crate::eval::MAX_RUNS;
 use crate::experiment::{load_policy, resolve_policy};
-use crate::planning::{PathMetrics, PlanStatus, Planned, PlannerConfig, PlannerKind, plan_once};
+use crate::planning::{PathMetrics, PlanStatus, Planned, PlannerConfig, PlannerKind, plan_once, plan_relaxing};
 use crate::plot::{Layer, Rgb, Scene, render};
 use crate::rl::Learner;
 use crate::sim::geometry::{Point, Real};
@@ -212,7 +212,9 @@ pub fn run(args: PlanArgs) -> Result<()> {
     };
     // Smoothing is the only setting the command line adds; the file was validated on load.
     config.smoothing.enabled |= args.smooth;
-    let margin = if config.planning_radius(args.planner, args.radius) > args.radius { config.margin } else { 0.0 };
+    // A start or goal needs the room of the smallest margin a plan may fall back to.
+    let margin =
+        if config.planning_radius(args.planner, args.radius) > args.radius { config.smallest_margin() } else { 0.0 };
     let start = query_point("--start", args.start.as_deref(), map.start, world, args.radius, margin)?;
     let goal = query_point("--goal", args.goal.as_deref(), map.goal, world, args.radius, margin)?;
     let robot = DiffDrive::new(RobotConfig { radius: args.radius, ..RobotConfig::default() });
@@ -221,7 +223,6 @@ pub fn run(args: PlanArgs) -> Result<()> {
     let mut runs = Vec::with_capacity(args.runs);
     for k in 0..args.runs {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed.wrapping_add(k as u64));
-        let radius = config.planning_radius(args.planner, args.radius);
         let planned = match &policy {
             // On the grid it learnt on: its own disc, whatever --radius and the margin say.
             Some((agent, grid, trained_radius)) => {
@@ -243,9 +244,12 @@ pub fn run(args: PlanArgs) -> Result<()> {
                     graph: Vec::new(),
                     nodes: Vec::new(),
                     drivable: None,
+                    margin: None,
                 }
             }
-            None => plan_once(args.planner, world, radius, &config, &start, &goal, &mut rng)?,
+            None => plan_relaxing(args.planner, &config, args.radius, |radius| {
+                plan_once(args.planner, world, radius, &config, &start, &goal, &mut rng)
+            })?,
         };
         let metrics =
             planned.plan.path.as_ref().map(|p| p.metrics(world, &config.corners, Some(planned.total_time_s())));

@@ -31,7 +31,7 @@ use crate::drive::{
 use crate::env::{ProgressMetric, ScenarioConfig};
 use crate::error::{Error, Result};
 use crate::experiment::make_env;
-use crate::planning::{Path, Planned, PlannerKind, plan_once, plan_prm_drivable, reference_path};
+use crate::planning::{Path, Planned, PlannerKind, plan_once, plan_prm_drivable, plan_relaxing, reference_path};
 use crate::rl::Learner;
 use crate::rng;
 use crate::sim::geometry::{Point, Real};
@@ -137,7 +137,7 @@ impl Evaluator {
         self.check_plan(plan, None)?;
         // The planners keep their margin; the policy alone needs only the robot's radius.
         let planned = plan.methods.iter().any(|m| m.planner().is_some());
-        let margin = if planned { self.cfg.planner.margin } else { 0.0 };
+        let margin = if planned { self.cfg.planner.smallest_margin() } else { 0.0 };
         for (what, p) in [("start", start), ("goal", goal)] {
             if let Some(problem) = crate::planning::config::placement_problem(&known, &p, self.radius(), margin) {
                 return Err(Error::Usage(format!("{what} ({}, {}) on map {}: {problem}", p.x, p.y, known.name())));
@@ -383,10 +383,13 @@ impl Evaluator {
     /// The planner a stuck waypoint follower asks again (`nav.replan`): PRM on the map with
     /// what the lidar has seen, from a stream of `seed` and the replan's count.
     fn replanner(&self, seed: u64) -> impl FnMut(&World, &Point, &Point, usize) -> Result<Option<Vec<Point>>> + '_ {
-        let radius = self.planning_radius();
+        let config = &self.cfg.planner;
+        let robot_radius = self.radius();
         move |map: &World, from: &Point, goal: &Point, n: usize| {
             let mut rng = rng::stream(seed, "replan", n as u64);
-            let planned = plan_once(PlannerKind::Prm, map, radius, &self.cfg.planner, from, goal, &mut rng)?;
+            let planned = plan_relaxing(PlannerKind::Prm, config, robot_radius, |radius| {
+                plan_once(PlannerKind::Prm, map, radius, config, from, goal, &mut rng)
+            })?;
             Ok(planned.plan.path.map(|p| p.points))
         }
     }
@@ -397,8 +400,9 @@ impl Evaluator {
     }
 
     fn plan<R: Rng + ?Sized>(&self, kind: PlannerKind, known: &World, case: &Case, rng: &mut R) -> Result<Planned> {
-        let radius = self.cfg.planner.planning_radius(kind, self.radius());
-        plan_once(kind, known, radius, &self.cfg.planner, &case.start.position(), &case.goal, rng)
+        plan_relaxing(kind, &self.cfg.planner, self.radius(), |radius| {
+            plan_once(kind, known, radius, &self.cfg.planner, &case.start.position(), &case.goal, rng)
+        })
     }
 
     /// PRM for the policy's methods with `nav.drivable_roadmap`: a path whose every edge the
@@ -409,33 +413,34 @@ impl Evaluator {
                 "nav.drivable_roadmap checks roadmap edges with the policy: pass --checkpoint DIR".into(),
             ));
         };
-        let radius = self.planning_radius();
         // The rollouts read no reward: with Euclidean progress no environment rasterises the
         // geodesic grid of the map (one per rollout otherwise); what the policy senses and
         // how it drives are the same.
         let mut rollout_cfg = self.cfg.clone();
         rollout_cfg.reward.progress_metric = ProgressMetric::Euclidean;
-        let mut failure = None;
-        let planned = plan_prm_drivable(
-            known,
-            radius,
-            &self.cfg.planner,
-            &case.start.position(),
-            &case.goal,
-            rng,
-            self.cfg.nav.drivable_max_checks,
-            |a, b| match self.edge_drivable(&rollout_cfg, agent, known, a, b) {
-                Ok(ok) => ok,
-                Err(e) => {
-                    failure.get_or_insert(e);
-                    false
-                }
-            },
-        );
-        match failure {
-            Some(e) => Err(e),
-            None => Ok(planned),
-        }
+        plan_relaxing(PlannerKind::Prm, &self.cfg.planner, self.radius(), |radius| {
+            let mut failure = None;
+            let planned = plan_prm_drivable(
+                known,
+                radius,
+                &self.cfg.planner,
+                &case.start.position(),
+                &case.goal,
+                rng,
+                self.cfg.nav.drivable_max_checks,
+                |a, b| match self.edge_drivable(&rollout_cfg, agent, known, a, b) {
+                    Ok(ok) => ok,
+                    Err(e) => {
+                        failure.get_or_insert(e);
+                        false
+                    }
+                },
+            );
+            match failure {
+                Some(e) => Err(e),
+                None => Ok(planned),
+            }
+        })
     }
 
     /// Whether the policy alone, on the known map, drives from `a` to `b` from every one of
@@ -497,6 +502,7 @@ impl Evaluator {
             replans: None,
             edges_checked: planned.as_ref().and_then(|p| p.drivable).map(|c| c.checked),
             edges_dropped: planned.as_ref().and_then(|p| p.drivable).map(|c| c.dropped),
+            plan_margin: planned.as_ref().and_then(|p| p.margin),
             planning_time_s: planned.as_ref().map(|p| p.total_time_s()),
         };
         if method.planner().is_some() && path.is_none() {

@@ -265,6 +265,10 @@ pub struct RunRecord {
     pub edges_checked: Option<usize>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub edges_dropped: Option<usize>,
+    /// The margin beyond the robot's radius the global plan kept, metres: `planner.margin`,
+    /// or the fallback margin that found the path (`planner.fallback_margins`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plan_margin: Option<Real>,
     /// Planner wall-clock time, seconds (roadmap build included). Not part of the
     /// deterministic report: written to `timing.json`.
     #[serde(skip)]

@@ -17,6 +17,9 @@ use super::reference::ReferenceConfig;
 use super::rrt::RrtConfig;
 use super::shortcut::DEFAULT_MAX_CHECKS;
 
+/// Most entries of `planner.fallback_margins`: each one is a whole planning attempt more.
+pub const MAX_FALLBACK_MARGINS: usize = 8;
+
 /// Settings of all planners and the path metrics.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -26,6 +29,12 @@ pub struct PlannerConfig {
     /// that grazes obstacles at exactly the robot's radius leaves a follower (pure pursuit or
     /// the policy) no room for tracking error, and both collided on such paths. Range 0 to 10.
     pub margin: Real,
+    /// Smaller margins tried in turn when no path keeps `margin` (default none): the margin
+    /// becomes a preference rather than a wall, as a costmap's inflation is, so a gap narrower
+    /// than the robot plus the margin but wide enough for the robot still gets a route where
+    /// one is needed, and routes elsewhere keep the full margin. Each from 0 to below the one
+    /// before (the first below `margin`), at most [`MAX_FALLBACK_MARGINS`] of them.
+    pub fallback_margins: Vec<Real>,
     /// Probabilistic roadmap.
     pub prm: PrmConfig,
     /// Rapidly-exploring random tree.
@@ -55,8 +64,8 @@ pub fn placement_problem(world: &World, p: &Point, radius: Real, margin: Real) -
     (margin > 0.0 && world.placement_problem(p, radius + margin).is_some()).then(|| {
         format!(
             "is {:.3} m from the nearest obstacle or wall, within the robot radius {radius} m plus \
-             planner.margin {margin} m that the planners keep: move it, or lower planner.margin in an \
-             experiment file passed with --config",
+             planner.margin {margin} m that the planners keep (the last of planner.fallback_margins, when \
+             set): move it, or lower planner.margin in an experiment file passed with --config",
             world.clearance(p)
         )
     })
@@ -72,12 +81,23 @@ impl PlannerConfig {
             _ => robot_radius + self.margin,
         }
     }
+
+    /// The margins a plan tries in order: `margin`, then `fallback_margins`.
+    pub fn margins(&self) -> impl Iterator<Item = Real> + '_ {
+        std::iter::once(self.margin).chain(self.fallback_margins.iter().copied())
+    }
+
+    /// The smallest margin any plan keeps: a start or goal needs no more room than this.
+    pub fn smallest_margin(&self) -> Real {
+        self.margins().fold(self.margin, Real::min)
+    }
 }
 
 impl Default for PlannerConfig {
     fn default() -> Self {
         Self {
             margin: 0.15,
+            fallback_margins: Vec::new(),
             prm: PrmConfig::default(),
             rrt: RrtConfig::default(),
             astar: AstarConfig::default(),
@@ -115,6 +135,7 @@ impl Validate for SmoothingConfig {
 impl Validate for PlannerConfig {
     fn validate(&self) -> Result<(), FieldError> {
         validate::in_range("planner.margin", self.margin, 0.0, 10.0)?;
+        self.validate_fallbacks()?;
         self.prm.validate()?;
         self.rrt.validate()?;
         self.astar.validate()?;
@@ -123,6 +144,37 @@ impl Validate for PlannerConfig {
         self.reference.validate()?;
         self.smoothing.validate()?;
         self.corners.validate()?;
+        Ok(())
+    }
+}
+
+impl PlannerConfig {
+    /// `fallback_margins` must shrink: a fallback no smaller than the margin before it would
+    /// plan the same failed query again.
+    fn validate_fallbacks(&self) -> Result<(), FieldError> {
+        const FIELD: &str = "planner.fallback_margins";
+        if self.fallback_margins.len() > MAX_FALLBACK_MARGINS {
+            return Err(FieldError::new(
+                FIELD,
+                format!("{:?}", self.fallback_margins),
+                format!("has {} entries: at most {MAX_FALLBACK_MARGINS}", self.fallback_margins.len()),
+            ));
+        }
+        let mut before = self.margin;
+        for (i, &m) in self.fallback_margins.iter().enumerate() {
+            validate::in_range(FIELD, m, 0.0, 10.0)?;
+            if m >= before {
+                return Err(FieldError::new(
+                    FIELD,
+                    format!("{:?}", self.fallback_margins),
+                    format!(
+                        "entry {i} is {m} m, not below the margin before it ({before} m): list margins smaller \
+                         than planner.margin, largest first"
+                    ),
+                ));
+            }
+            before = m;
+        }
         Ok(())
     }
 }

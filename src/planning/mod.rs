@@ -142,6 +142,9 @@ pub struct Planned {
     pub nodes: Vec<Point>,
     /// What the local planner's edge checks did ([`plan_prm_drivable`] only).
     pub drivable: Option<DrivableChecks>,
+    /// The margin beyond the robot's radius the plan kept, metres, when [`plan_relaxing`]
+    /// chose it (`None` from the planners themselves, which see only a planning radius).
+    pub margin: Option<Real>,
 }
 
 impl Planned {
@@ -253,5 +256,42 @@ fn finish(
         plan.planning_time_s += t.elapsed().as_secs_f64();
         plan.path = Some(smooth);
     }
-    Planned { kind, plan, raw_length, setup_time_s, graph, nodes, drivable: None }
+    Planned { kind, plan, raw_length, setup_time_s, graph, nodes, drivable: None, margin: None }
+}
+
+/// Plans for a robot of `robot_radius` keeping `config.margin`, then each of
+/// `config.fallback_margins` in turn while no path is found; `plan(radius)` runs planner
+/// `kind` once for a planning radius. The result is the first solved attempt (or the last
+/// failed one) with [`Planned::margin`] set, and it accounts for every attempt: its times and
+/// edge checks are the sums over them, so a relaxed plan is timed as what it cost.
+///
+/// The reference plans for the robot itself whatever the margin, so it runs once.
+pub fn plan_relaxing<F>(kind: PlannerKind, config: &PlannerConfig, robot_radius: Real, mut plan: F) -> Result<Planned>
+where
+    F: FnMut(Real) -> Result<Planned>,
+{
+    let margins: Vec<Real> = if kind == PlannerKind::Reference { vec![0.0] } else { config.margins().collect() };
+    let (mut setup_s, mut query_s, mut checks) = (0.0, 0.0, None::<DrivableChecks>);
+    let mut last = None;
+    for margin in margins {
+        let mut planned = plan(robot_radius + margin)?;
+        setup_s += planned.setup_time_s;
+        query_s += planned.plan.planning_time_s;
+        if let Some(c) = planned.drivable {
+            let sum = checks.get_or_insert_with(DrivableChecks::default);
+            sum.checked += c.checked;
+            sum.dropped += c.dropped;
+        }
+        planned.setup_time_s = setup_s;
+        planned.plan.planning_time_s = query_s;
+        planned.drivable = checks;
+        planned.margin = Some(margin);
+        let solved = planned.plan.status.is_solved();
+        last = Some(planned);
+        if solved {
+            break;
+        }
+    }
+    // `margins()` always yields the configured margin first, so one attempt ran.
+    last.ok_or_else(|| crate::error::Error::Usage("planner: no margin to plan with".into()))
 }
