@@ -519,6 +519,16 @@ mod tests {
         assert!(out.replans >= 1 && out.replans <= cfg.max_replans);
         assert_eq!(asked, (1..=out.replans).collect::<Vec<_>>());
         assert!(out.drive.trajectory.iter().any(|p| p.y > 7.0), "went round the wall's open end");
+        // Leaving out every hit within 0.7 m of a robot that stopped 0.45 m from the wall
+        // opens a hole in the wall wider than the planner's disc: each new route runs through
+        // it again, and the follower spends its replans at the wall.
+        let mut blind_planner = |map: &World, from: &Point, to: &Point, _n: usize| {
+            let plan = crate::planning::reference_path(map, 0.3, from, to, &Default::default())?;
+            Ok(plan.path.map(|p| p.points))
+        };
+        let blind = drive(&cfg, Some(Replanner { plan: &mut blind_planner, start_clearance: 0.7 }));
+        assert_eq!((blind.drive.outcome, blind.replans), (Outcome::TimedOut, cfg.max_replans));
+        assert!(blind.drive.trajectory.iter().all(|p| p.y < 7.0));
     }
 
     #[test]
