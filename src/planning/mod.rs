@@ -292,6 +292,7 @@ where
             break;
         }
     }
-    // `margins()` always yields the configured margin first, so one attempt ran.
-    last.ok_or_else(|| crate::error::Error::Usage("planner: no margin to plan with".into()))
+    // `margins()` always yields the configured margin first, so one attempt ran: no user input
+    // reaches this error.
+    last.ok_or_else(|| crate::error::Error::internal("plan_relaxing: no margin to plan with"))
 }
