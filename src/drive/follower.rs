@@ -150,11 +150,15 @@ pub struct Replanner<'a> {
 
 /// Side of the cells lidar hits are pooled in before they join the map as obstacles, metres.
 const HIT_CELL: Real = 0.05;
+/// Radius of the disc a remembered hit becomes, metres: small, so the map grows by about
+/// this much where the lidar saw a surface, and a gap the robot fits through stays open
+/// (a disc of half a cell at the cell's centre closed gaps up to 0.12 m wider than the robot).
+const HIT_RADIUS: Real = 0.01;
 
-/// Lidar hits seen during a drive, one a [`HIT_CELL`] cell, as small discs.
+/// Lidar hits seen during a drive, the latest one a [`HIT_CELL`] cell, where it was measured.
 #[derive(Default)]
 struct SeenHits {
-    cells: std::collections::BTreeSet<(i64, i64)>,
+    cells: std::collections::BTreeMap<(i64, i64), Point>,
 }
 
 impl SeenHits {
@@ -164,21 +168,21 @@ impl SeenHits {
         let max = env.lidar().config.max_range;
         for (&r, &a) in env.scan().iter().zip(env.lidar().angles()) {
             if r < max - 1e-9 {
-                let (x, y) = (pose.x + r * (pose.theta + a).cos(), pose.y + r * (pose.theta + a).sin());
-                self.cells.insert(((x / HIT_CELL).floor() as i64, (y / HIT_CELL).floor() as i64));
+                let hit = Point::new(pose.x + r * (pose.theta + a).cos(), pose.y + r * (pose.theta + a).sin());
+                self.cells.insert(((hit.x / HIT_CELL).floor() as i64, (hit.y / HIT_CELL).floor() as i64), hit);
             }
         }
     }
 
-    /// `known` with a disc at every hit cell farther than `keep_clear` from `at`, so the
-    /// robot's own place stays free for the planner.
+    /// `known` with a small disc at every remembered hit farther than `keep_clear` from `at`,
+    /// so the robot's own place stays free for the planner. Hits on the known map's own
+    /// obstacles (within [`HIT_CELL`] of them) add nothing and are left out.
     fn map_with_hits(&self, known: &World, at: &Point, keep_clear: Real) -> Result<World> {
         let discs: Vec<Obstacle> = self
             .cells
-            .iter()
-            .map(|&(i, j)| Point::new((i as Real + 0.5) * HIT_CELL, (j as Real + 0.5) * HIT_CELL))
-            .filter(|c| (c - at).norm() > keep_clear + HIT_CELL && known.contains(c))
-            .map(|c| Obstacle::Circle { center: [c.x, c.y], radius: 0.5 * HIT_CELL })
+            .values()
+            .filter(|c| (*c - at).norm() > keep_clear + HIT_RADIUS && known.contains(c) && known.is_free(c, HIT_CELL))
+            .map(|c| Obstacle::Circle { center: [c.x, c.y], radius: HIT_RADIUS })
             .collect();
         known.with_extra_obstacles(&discs).map_err(|e| crate::error::Error::internal(format!("seen obstacles: {e}")))
     }
@@ -529,6 +533,43 @@ mod tests {
         let blind = drive(&cfg, Some(Replanner { plan: &mut blind_planner, start_clearance: 0.7 }));
         assert_eq!((blind.drive.outcome, blind.replans), (Outcome::TimedOut, cfg.max_replans));
         assert!(blind.drive.trajectory.iter().all(|p| p.y < 7.0));
+    }
+
+    #[test]
+    fn seen_hits_join_the_map_where_they_were_measured_and_keep_a_gap_open() {
+        // Two boxes the map does not show, 0.46 m apart: a 0.4 m robot fits between them
+        // with 3 cm to spare on each side.
+        let boxes =
+            vec![Obstacle::Rect { min: [5.0, 2.0], max: [5.5, 4.77] }, Obstacle::Rect { min: [5.0, 5.23], max: [5.5, 8.0] }];
+        let world = World::new("gap", 10.0, 10.0, boxes).unwrap();
+        let lidar = LidarConfig { beams: 181, half_angle: std::f64::consts::FRAC_PI_2, ..LidarConfig::default() };
+        let mut env = NavEnv::new(
+            Arc::new(world.clone()),
+            DiffDrive::new(RobotConfig::default()),
+            Lidar::new(lidar),
+            EnvConfig::default(),
+            RewardConfig::default(),
+            crate::rng::stream(0, "test", 0),
+        )
+        .unwrap();
+        let mut seen = SeenHits::default();
+        for y in [4.0, 5.0, 6.0] {
+            env.reset(Pose::new(3.5, y, 0.0), Point::new(9.0, 5.0));
+            seen.add_scan(&env);
+        }
+        let map = seen.map_with_hits(&open(), &Point::new(3.5, 5.0), 0.3).unwrap();
+        let discs = map.obstacles().len();
+        assert!(discs > 20, "{discs} hits kept");
+        // Every disc is centred on a surface the lidar hit.
+        for o in map.obstacles() {
+            let Obstacle::Circle { center, radius } = o else { panic!("{o:?}") };
+            assert_eq!(*radius, HIT_RADIUS);
+            let c = Point::new(center[0], center[1]);
+            assert!(world.clearance(&c) < 1e-6, "disc at {c:?} off every surface");
+        }
+        // The seen map keeps the gap open for the robot's disc, and closes the box faces.
+        assert!(map.is_free(&Point::new(5.0, 5.0), 0.21) && map.is_free(&Point::new(5.25, 5.0), 0.21));
+        assert!(!map.segment_free(&Point::new(4.0, 3.0), &Point::new(6.0, 3.0), 0.2));
     }
 
     #[test]
