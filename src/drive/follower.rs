@@ -392,10 +392,14 @@ mod tests {
     use crate::sim::world::Obstacle;
 
     fn env_on(world: &World) -> NavEnv {
+        env_sensing(world, LidarConfig::default())
+    }
+
+    fn env_sensing(world: &World, lidar: LidarConfig) -> NavEnv {
         NavEnv::new(
             Arc::new(world.clone()),
             DiffDrive::new(RobotConfig::default()),
-            Lidar::new(LidarConfig::default()),
+            Lidar::new(lidar),
             EnvConfig { max_steps: 5, ..EnvConfig::default() },
             RewardConfig::default(),
             crate::rng::stream(0, "test", 0),
@@ -539,19 +543,13 @@ mod tests {
     fn seen_hits_join_the_map_where_they_were_measured_and_keep_a_gap_open() {
         // Two boxes the map does not show, 0.46 m apart: a 0.4 m robot fits between them
         // with 3 cm to spare on each side.
-        let boxes =
-            vec![Obstacle::Rect { min: [5.0, 2.0], max: [5.5, 4.77] }, Obstacle::Rect { min: [5.0, 5.23], max: [5.5, 8.0] }];
+        let boxes = vec![
+            Obstacle::Rect { min: [5.0, 2.0], max: [5.5, 4.77] },
+            Obstacle::Rect { min: [5.0, 5.23], max: [5.5, 8.0] },
+        ];
         let world = World::new("gap", 10.0, 10.0, boxes).unwrap();
         let lidar = LidarConfig { beams: 181, half_angle: std::f64::consts::FRAC_PI_2, ..LidarConfig::default() };
-        let mut env = NavEnv::new(
-            Arc::new(world.clone()),
-            DiffDrive::new(RobotConfig::default()),
-            Lidar::new(lidar),
-            EnvConfig::default(),
-            RewardConfig::default(),
-            crate::rng::stream(0, "test", 0),
-        )
-        .unwrap();
+        let mut env = env_sensing(&world, lidar);
         let mut seen = SeenHits::default();
         for y in [4.0, 5.0, 6.0] {
             env.reset(Pose::new(3.5, y, 0.0), Point::new(9.0, 5.0));
