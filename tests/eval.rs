@@ -107,7 +107,12 @@ fn scenarios_with_unseen_obstacles() {
             + (g[1].as_f64().unwrap() - s["y"].as_f64().unwrap()).powi(2))
         .sqrt();
         assert!(d >= 5.0, "start-goal distance {d}");
+        // How much room the widest way leaves, measured and within the span measured.
+        let spare = c["way_spare"].as_f64().unwrap_or_else(|| panic!("no way_spare: {c}"));
+        assert!((0.0..=0.1 + 1e-9).contains(&spare), "{spare}");
     }
+    // The table counts the squeezes among the measured cases.
+    assert!(text.contains(" of 6 cases leave less than 2.5 cm a side"), "{text}");
     assert_eq!(doc["records"].as_array().unwrap().len(), 6 * 6);
     for m in doc["methods"].as_array().unwrap() {
         let (lo, hi) = (m["success_ci95"][0].as_f64().unwrap(), m["success_ci95"][1].as_f64().unwrap());
@@ -136,6 +141,8 @@ fn a_ros_map_the_user_brings_works_the_same_way() {
         "--trajectories",
     ]);
     assert!(text.contains("Map ros-example: 3 random start-goal pairs"), "{text}");
+    // Without unseen obstacles no case measures its room, and the table says nothing of it.
+    assert!(!text.contains("Squeezes"), "{text}");
     // Every run's trajectory, starting at its case's start.
     let doc = json(dir.path(), "results.json");
     let traj = json(dir.path(), "trajectories.json");

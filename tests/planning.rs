@@ -673,3 +673,18 @@ fn drivable_prm_drops_the_edges_the_local_planner_fails() {
     assert_eq!(plan.status, PlanStatus::BudgetExhausted);
     assert!(checks.checked <= 25, "{checks:?}");
 }
+
+/// The widest disc with a way through the narrow gap is the gap's half-width, found to within
+/// the bisection's step below it; a wall without a gap has no way; an open room reaches the
+/// span's end.
+#[test]
+fn widest_radius_measures_the_room_the_best_way_leaves() {
+    let cfg = ReferenceConfig::default();
+    let (s, g) = (Point::new(1.0, 2.0), Point::new(5.0, 2.0));
+    let widest = widest_radius(&narrow_gap(), R, &s, &g, &cfg, 0.2).unwrap().unwrap();
+    assert!(widest <= 0.28 + 1e-9 && widest >= 0.28 - 0.2 / 128.0 - 1e-9, "{widest}");
+    let closed = World::new("wall", 6.0, 4.0, vec![Obstacle::Rect { min: [2.9, 0.0], max: [3.1, 4.0] }]).unwrap();
+    assert_eq!(widest_radius(&closed, R, &s, &g, &cfg, 0.2).unwrap(), None);
+    let open = World::new("open", 6.0, 4.0, vec![]).unwrap();
+    assert_eq!(widest_radius(&open, R, &s, &g, &cfg, 0.2).unwrap(), Some(R + 0.2));
+}

@@ -31,7 +31,9 @@ use crate::drive::{
 use crate::env::{ProgressMetric, ScenarioConfig};
 use crate::error::{Error, Result};
 use crate::experiment::make_env;
-use crate::planning::{Path, Planned, PlannerKind, plan_once, plan_prm_drivable, plan_relaxing, reference_path};
+use crate::planning::{
+    Path, Planned, PlannerKind, plan_once, plan_prm_drivable, plan_relaxing, reference_path, widest_radius,
+};
 use crate::rl::Learner;
 use crate::rng;
 use crate::sim::geometry::{Point, Real};
@@ -42,7 +44,7 @@ use crate::sim::world::World;
 pub use output::{Outputs, write_outputs};
 pub use report::{MethodSummary, Report, Stat, Timing, wilson_interval};
 pub use suite::{FailedRun, SuiteOptions, SuiteReport, SuiteRun, run_suite, suite_maps, write_suite};
-pub use types::{Case, EvalPlan, Evaluation, Method, Run, RunOutcome, RunRecord, Trajectory};
+pub use types::{Case, EvalPlan, Evaluation, Method, Run, RunOutcome, RunRecord, Trajectory, WAY_SPARE_SPAN};
 
 /// Most planner seeds per case and most scenarios accepted.
 pub const MAX_RUNS: usize = 10_000;
@@ -262,11 +264,13 @@ impl Evaluator {
         };
         let heading =
             heading.unwrap_or_else(|| route.start_pose().map(|p| p.theta).unwrap_or_else(|| angle_to(&start, &goal)));
-        let reference = if unseen.is_empty() {
-            route
+        let (reference, way_spare) = if unseen.is_empty() {
+            (route, None)
         } else {
             let actual = unseen::driven_world(known, &unseen)?;
-            self.shortest(&actual, start, goal)?
+            let widest =
+                widest_radius(&actual, self.radius(), &start, &goal, &self.cfg.planner.reference, WAY_SPARE_SPAN)?;
+            (self.shortest(&actual, start, goal)?, widest.map(|w| w - self.radius()))
         };
         Ok(Case {
             start: Pose::new(start.x, start.y, heading),
@@ -274,6 +278,7 @@ impl Evaluator {
             unseen,
             reference_length: reference.length(),
             reference_path: reference.points,
+            way_spare,
         })
     }
 

@@ -178,6 +178,9 @@ impl Report {
                 );
             }
             s += "\nLength, time and corners: medians over successful runs.\n";
+            if let Some(note) = squeeze_note([self], &self.methods.iter().map(|m| m.method).collect::<Vec<_>>()) {
+                s += &note;
+            }
         }
         s
     }
@@ -224,6 +227,49 @@ fn failures(m: &MethodSummary) -> String {
         .map(|(k, what)| format!("{k} {what}{}", if k > 1 && what != "no plan" { "s" } else { "" }))
         .collect();
     if parts.is_empty() { String::new() } else { format!(" ({})", parts.join(", ")) }
+}
+
+/// Room a side below which a case counts as a squeeze in the tables, metres: about what DWA
+/// keeps from the lidar hits it remembers (`dwa.inflation`, 0.02 by default). Lower settings
+/// let DWA collide: with too few beams it does not see the corners it cuts.
+pub const SQUEEZE_SPARE: Real = 0.025;
+
+/// The tables' sentence on squeezes: how many of the cases of `reports` leave less than
+/// [`SQUEEZE_SPARE`] a side on every way through ([`Case::way_spare`]), and each of
+/// `methods`' successes on the others; `None` when no case measured its room.
+pub fn squeeze_note<'a>(reports: impl IntoIterator<Item = &'a Report> + Clone, methods: &[Method]) -> Option<String> {
+    let squeezed = |r: &Report, case: usize| r.cases.get(case).and_then(|c| c.way_spare).map(|w| w < SQUEEZE_SPARE);
+    let (mut measured, mut squeezes) = (0, 0);
+    for r in reports.clone() {
+        for case in 0..r.cases.len() {
+            if let Some(s) = squeezed(r, case) {
+                measured += 1;
+                squeezes += usize::from(s);
+            }
+        }
+    }
+    if measured == 0 {
+        return None;
+    }
+    let per_method: Vec<String> = methods
+        .iter()
+        .map(|&m| {
+            let (mut ok, mut runs) = (0, 0);
+            for r in reports.clone() {
+                for rec in r.records.iter().filter(|x| x.method == m && squeezed(r, x.case) == Some(false)) {
+                    runs += 1;
+                    ok += usize::from(rec.outcome == RunOutcome::Success);
+                }
+            }
+            format!("{} {ok}/{runs}", m.label())
+        })
+        .collect();
+    Some(format!(
+        "Squeezes: {squeezes} of {measured} cases leave less than {} cm a side on every way through the driven \
+         world (`way_spare` in results.json). Successful runs on the other cases: {}.\n",
+        100.0 * SQUEEZE_SPARE,
+        per_method.join(", ")
+    ))
 }
 
 fn unseen_note(n: usize) -> String {

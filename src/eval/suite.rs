@@ -18,6 +18,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use serde::{Deserialize, Serialize};
 
+use super::report::squeeze_note;
 use super::{Case, EvalPlan, Evaluator, Method, Report, Run, RunOutcome};
 use crate::config::ExperimentConfig;
 use crate::error::{Error, Result};
@@ -498,7 +499,12 @@ impl SuiteReport {
             s += &format!(" {worst} |\n");
         }
         s += "\nLength / shortest: median over successful runs of all maps. Worst maps: lowest success first, \
-              maps below 100% only.\n\n";
+              maps below 100% only.\n";
+        let methods: Vec<Method> = self.methods.iter().map(|m| m.method).collect();
+        if let Some(note) = squeeze_note(self.maps.iter().map(|m| &m.report), &methods) {
+            s += &note;
+        }
+        s += "\n";
         s += "| Map |";
         for m in &self.methods {
             s += &format!(" {} |", m.method.label());

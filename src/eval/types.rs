@@ -312,7 +312,16 @@ pub struct Case {
     pub reference_length: Real,
     /// That path's vertices.
     pub reference_path: Vec<Point>,
+    /// With unseen obstacles: the room a side the widest way through the driven world leaves
+    /// the robot, metres, to within 1 mm below, at most [`WAY_SPARE_SPAN`] (see
+    /// [`crate::planning::widest_radius`]). Unseen obstacles are placed to leave a way for
+    /// the robot's disc, however tight; this says how tight.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub way_spare: Option<Real>,
 }
+
+/// The most room a side [`Case::way_spare`] measures, metres: beyond it nothing is a squeeze.
+pub const WAY_SPARE_SPAN: Real = 0.1;
 
 /// What an evaluation runs.
 #[derive(Debug, Clone)]

@@ -209,6 +209,45 @@ pub fn reference_path(
     }
 }
 
+/// Bisection steps of [`widest_radius`]: the span is resolved to 1/128 of itself.
+const WIDEST_STEPS: usize = 7;
+
+/// How much room the best way through leaves: the widest disc radius from `radius` to
+/// `radius + span` for which [`reference_path`] finds a way from `start` to `goal` on
+/// `world`, to within `span / 128` below the true value (bisection: a wider disc's free space
+/// lies inside a narrower one's). The start's and goal's own clearance caps it. `None` when
+/// not even a disc of `radius` has a way.
+///
+/// This tells a blocked corridor from a squeeze: a case whose every way through leaves the
+/// robot a centimetre a side is solvable on paper but not for a robot that keeps a margin
+/// from what its lidar saw.
+pub fn widest_radius(
+    world: &World,
+    radius: Real,
+    start: &Point,
+    goal: &Point,
+    config: &ReferenceConfig,
+    span: Real,
+) -> Result<Option<Real>> {
+    let way = |r: Real| Ok::<_, Error>(reference_path(world, r, start, goal, config)?.status.is_solved());
+    if !way(radius)? {
+        return Ok(None);
+    }
+    let (mut lo, mut hi) = (radius, radius + span.max(0.0));
+    if way(hi)? {
+        return Ok(Some(hi));
+    }
+    for _ in 0..WIDEST_STEPS {
+        let mid = 0.5 * (lo + hi);
+        if way(mid)? {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Ok(Some(lo))
+}
+
 /// The answer both methods give before any search: a failed query (start or goal not free,
 /// outside the map), or the straight segment when it is free.
 fn trivial_answer(world: &World, radius: Real, start: &Point, goal: &Point, started: Instant) -> Option<Plan> {
