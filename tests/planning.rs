@@ -682,7 +682,7 @@ fn widest_radius_measures_the_room_the_best_way_leaves() {
     let cfg = ReferenceConfig::default();
     let (s, g) = (Point::new(1.0, 2.0), Point::new(5.0, 2.0));
     let widest = widest_radius(&narrow_gap(), R, &s, &g, &cfg, 0.2).unwrap().unwrap();
-    assert!(widest <= 0.28 + 1e-9 && widest >= 0.28 - 0.2 / 128.0 - 1e-9, "{widest}");
+    assert!((0.28 - 0.2 / 128.0 - 1e-9..=0.28 + 1e-9).contains(&widest), "{widest}");
     let closed = World::new("wall", 6.0, 4.0, vec![Obstacle::Rect { min: [2.9, 0.0], max: [3.1, 4.0] }]).unwrap();
     assert_eq!(widest_radius(&closed, R, &s, &g, &cfg, 0.2).unwrap(), None);
     let open = World::new("open", 6.0, 4.0, vec![]).unwrap();
