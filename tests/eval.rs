@@ -360,3 +360,34 @@ fn fallback_margins_plan_through_a_gap_the_margin_closes() {
     }
     assert!(relaxed.iter().any(|r| r["outcome"] == "success"), "{relaxed:?}");
 }
+
+/// `drive.time_per_metre_s` grows the time limit of a case with a long shortest path: a
+/// limit too short for the 4 m way through the room times the robot out, and 10 s a metre of
+/// the shortest path lets it arrive; the suite table says which limit it ran under.
+#[test]
+fn time_per_metre_lengthens_the_limit_of_long_cases() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = write(dir.path(), "room.toml", "width = 6.0\nheight = 4.0\nstart = [1.0, 2.0]\ngoal = [5.0, 2.0]\n");
+    let run = |name: &str, drive: &str| {
+        let config = write(dir.path(), &format!("{name}.toml"), &format!("[drive]\ntime_limit_s = 3.0\n{drive}"));
+        let out = dir.path().join(name);
+        let args = ["eval", "--map", &map, "--methods", "prm", "--runs", "1", "--no-figures", "--config", &config];
+        succeeds(&[&args[..], &["--out", out.to_str().unwrap()]].concat());
+        json(&out, "results.json")["records"][0].clone()
+    };
+    let fixed = run("fixed", "");
+    assert_eq!((fixed["outcome"].as_str(), fixed["time_s"].as_f64()), (Some("timeout"), Some(3.0)), "{fixed}");
+    let scaled = run("scaled", "time_per_metre_s = 10.0\n");
+    assert_eq!(scaled["outcome"], "success", "{scaled}");
+    assert!(scaled["time_s"].as_f64().unwrap() > 3.0, "{scaled}");
+    let suite = dir.path().join("suite");
+    std::fs::create_dir(&suite).unwrap();
+    std::fs::copy(&map, suite.join("room.toml")).unwrap();
+    let config = write(dir.path(), "suite.toml", "[drive]\ntime_per_metre_s = 10.0\n");
+    let out = dir.path().join("suite-out");
+    let args = ["eval", "--suite", suite.to_str().unwrap(), "--methods", "prm", "--runs", "1", "--no-figures"];
+    let text = succeeds(&[&args[..], &["--config", &config, "--out", out.to_str().unwrap()]].concat());
+    assert!(text.contains("time limit 300 s or 10 s a metre of the shortest path, whichever is longer"), "{text}");
+    let bad = write(dir.path(), "bad.toml", "[drive]\ntime_per_metre_s = -1.0\n");
+    fails_with(&["eval", "--map", &map, "--methods", "prm", "--config", &bad], &["bad.toml", "drive.time_per_metre_s"]);
+}

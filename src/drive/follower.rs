@@ -385,7 +385,8 @@ mod tests {
     use super::*;
 
     /// The default drive limits.
-    const LIMITS: DriveLimits = DriveLimits { goal_tolerance: 0.2, time_limit_s: 300.0, turn_in_place_deg: 90.0 };
+    const LIMITS: DriveLimits =
+        DriveLimits { goal_tolerance: 0.2, time_limit_s: 300.0, turn_in_place_deg: 90.0, time_per_metre_s: 0.0 };
     use crate::env::{EnvConfig, RewardConfig};
     use crate::sim::lidar::{Lidar, LidarConfig};
     use crate::sim::robot::{DiffDrive, RobotConfig};

@@ -29,11 +29,18 @@ pub struct DriveLimits {
     /// robot into obstacles beside a start that faces away from the path. Every method gets
     /// the same rule, so none gets help the others lack. Range 0 to 180.
     pub turn_in_place_deg: Real,
+    /// Seconds per metre of a case's shortest path that `eval` allows when that is more than
+    /// `time_limit_s` (default 0: the fixed limit alone). A fixed 300 s is too short for a
+    /// long maze route: at 0.3 m/s no method finishes a 90 m one. With 10 a case gets the
+    /// larger of `time_limit_s` and 10 s a metre, three times what its path takes at full
+    /// speed (300 s for a 30 m path, so FE and SE keep 300 s). BARN's protocol keeps its
+    /// fixed limit. Range 0 to 1,000.
+    pub time_per_metre_s: Real,
 }
 
 impl Default for DriveLimits {
     fn default() -> Self {
-        Self { goal_tolerance: 0.2, time_limit_s: 300.0, turn_in_place_deg: 90.0 }
+        Self { goal_tolerance: 0.2, time_limit_s: 300.0, turn_in_place_deg: 90.0, time_per_metre_s: 0.0 }
     }
 }
 
@@ -42,11 +49,18 @@ impl Validate for DriveLimits {
         validate::in_range("drive.goal_tolerance", self.goal_tolerance, 1e-3, 100.0)?;
         validate::in_range("drive.time_limit_s", self.time_limit_s, 0.1, 100_000.0)?;
         validate::in_range("drive.turn_in_place_deg", self.turn_in_place_deg, 0.0, 180.0)?;
+        validate::in_range("drive.time_per_metre_s", self.time_per_metre_s, 0.0, 1_000.0)?;
         Ok(())
     }
 }
 
 impl DriveLimits {
+    /// The limits of a case whose shortest path is `shortest` metres long: the time limit
+    /// grown to `time_per_metre_s` a metre where that is longer.
+    pub fn for_shortest(&self, shortest: Real) -> Self {
+        Self { time_limit_s: self.time_limit_s.max(self.time_per_metre_s * shortest), ..self.clone() }
+    }
+
     /// Control steps of `dt` seconds that fit the time limit (rounded up).
     pub fn max_steps(&self, dt: Real) -> usize {
         (self.time_limit_s / dt).ceil() as usize

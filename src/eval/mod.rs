@@ -485,7 +485,7 @@ impl Evaluator {
     fn drive(&self, method: Method, slot: Slot, planned: Option<Arc<Planned>>, replan_seed: u64) -> Result<Run> {
         let Slot { known, actual, case, c, run } = slot;
         // Every method drives under the same limits and turns in place the same way.
-        let (nav, limits) = (&self.cfg.nav, &self.cfg.drive);
+        let (nav, limits) = (&self.cfg.nav, &self.cfg.drive.for_shortest(case.reference_length));
         let path = planned.as_ref().and_then(|p| p.plan.path.clone());
         let mut record = RunRecord {
             method,

@@ -107,6 +107,7 @@ pub fn suite_maps(arg: &Path) -> Result<Vec<PathBuf>> {
 pub fn apply_barn_protocol(cfg: &mut ExperimentConfig) {
     cfg.drive.goal_tolerance = barn::SUCCESS_RADIUS;
     cfg.drive.time_limit_s = barn::TIME_LIMIT_S;
+    cfg.drive.time_per_metre_s = 0.0;
 }
 
 /// How every map of a suite is run.
@@ -248,6 +249,9 @@ pub struct SuiteReport {
     pub goal_tolerance: Real,
     /// Time limit, seconds.
     pub time_limit_s: Real,
+    /// Seconds a metre of a case's shortest path where that allows more (`drive.time_per_metre_s`).
+    #[serde(default)]
+    pub time_per_metre_s: Real,
     /// One summary per method, in table order.
     pub methods: Vec<SuiteSummary>,
     /// Every map, in suite order.
@@ -333,6 +337,7 @@ pub fn run_suite(
         policy_radius: opts.policy_radius,
         goal_tolerance: cfg.drive.goal_tolerance,
         time_limit_s: cfg.drive.time_limit_s,
+        time_per_metre_s: cfg.drive.time_per_metre_s,
         methods,
         maps: results,
     };
@@ -457,9 +462,14 @@ impl SuiteReport {
             Some(r) => format!(" (set with --radius; the policy was trained at {r} m)"),
             None => String::new(),
         };
+        let per_metre = if self.time_per_metre_s > 0.0 {
+            format!(" or {} s a metre of the shortest path, whichever is longer", self.time_per_metre_s)
+        } else {
+            String::new()
+        };
         format!(
             "Suite {}: {} maps, {per_map}{unseen}, seed {}{barn}; robot radius {} m{policy}, goal tolerance {} m, \
-             time limit {} s.\n",
+             time limit {} s{per_metre}.\n",
             self.suite,
             self.maps.len(),
             self.seed,
