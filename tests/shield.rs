@@ -33,7 +33,11 @@ fn open() -> World {
 /// Drives `controller` (shielded when `shield`) from the left to the right of `actual`, the
 /// known map being empty. Returns the drive and the shield's overrides.
 fn drive(actual: &World, shield: bool) -> (WaypointDrive, usize) {
-    let mut cfg = ExperimentConfig::default();
+    drive_with(actual, shield, ExperimentConfig::default())
+}
+
+/// [`drive`] with the settings of `cfg`.
+fn drive_with(actual: &World, shield: bool, mut cfg: ExperimentConfig) -> (WaypointDrive, usize) {
     // 10 m at 0.3 m/s takes 34 s; a stuck drive ends at the limit.
     cfg.drive.time_limit_s = 60.0;
     let mut env = prm_ddpg::experiment::make_env(&cfg, Arc::new(actual.clone())).expect("env");
@@ -67,6 +71,27 @@ fn the_shield_keeps_a_reckless_controller_off_an_unmapped_box() {
     let gap =
         shielded.drive.trajectory.iter().map(|p| boxed.clearance(&p.position()) - 0.2).fold(f64::INFINITY, f64::min);
     assert!(gap > 0.0, "closest gap {gap}");
+}
+
+/// A controller that pushes straight at a wide box stalls behind the shield until the time
+/// limit; handed over to DWA after its first stuck recovery, the robot goes round and arrives.
+#[test]
+fn a_shield_that_hands_over_to_dwa_frees_a_stalled_controller() {
+    let wall = World::new("wall", 12.0, 6.0, vec![Obstacle::Rect { min: [5.0, 1.2], max: [5.6, 4.8] }]).expect("world");
+    let (stalled, _) = drive(&wall, true);
+    assert_eq!(
+        stalled.drive.outcome,
+        Outcome::TimedOut,
+        "the shielded controller must stall for the test to mean anything"
+    );
+    let mut cfg = ExperimentConfig::default();
+    cfg.shield.handover_after_escapes = 1;
+    cfg.validate().expect("valid");
+    let (freed, _) = drive_with(&wall, true, cfg);
+    assert_eq!(freed.drive.outcome, Outcome::Arrived, "{:?}", freed.drive.trajectory.last());
+    // Before the handover both drives are the same, step for step.
+    let k = stalled.drive.trajectory.iter().zip(&freed.drive.trajectory).take_while(|(a, b)| a == b).count();
+    assert!(k > 10, "the drives part after {k} steps");
 }
 
 #[test]

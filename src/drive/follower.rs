@@ -327,7 +327,6 @@ pub fn drive_waypoints_replanning<C: LocalController + ?Sized>(
     // Closest the robot came to its current waypoint, and the step it last came closer.
     let (mut closest, mut since) = ((wps[k] - start.position()).norm(), 0usize);
     let start_free = env.world().is_free(&start.position(), radius);
-    let follower_turns = controller.turns_in_place();
     let drive = run_loop(start, goal, start_free, dt, limits, |step, pose| {
         let here = pose.position();
         if replanning {
@@ -361,7 +360,8 @@ pub fn drive_waypoints_replanning<C: LocalController + ?Sized>(
         }
         let to = wps[k] - here;
         let off = wrap_angle(to.y.atan2(to.x) - pose.theta);
-        let action = if follower_turns && limits.turns_in_place(off) {
+        // Asked each step: a shield that hands over to DWA changes its answer mid-drive.
+        let action = if controller.turns_in_place() && limits.turns_in_place(off) {
             // Zero speed (the action's -1) and the full turn rate toward the waypoint.
             turn_steps += 1;
             [-1.0, if off > 0.0 { 1.0 } else { -1.0 }]

@@ -38,11 +38,16 @@ pub struct ShieldConfig {
     /// While DWA runs its stuck recovery (`dwa.stuck_window_s` without moving), DWA drives
     /// (default true).
     pub recover_stuck: bool,
+    /// After this many of DWA's stuck recoveries in one drive, DWA drives the rest of it
+    /// alone, turning in place by its own scores (default 0: never). A policy the shield keeps
+    /// vetoing can stall the robot in front of an obstacle for the whole time limit, DWA's
+    /// recovery freeing it only for the policy to push it back. Range 0 to 10,000.
+    pub handover_after_escapes: usize,
 }
 
 impl Default for ShieldConfig {
     fn default() -> Self {
-        Self { horizon_s: 1.0, inflation: 0.05, recover_stuck: true }
+        Self { horizon_s: 1.0, inflation: 0.05, recover_stuck: true, handover_after_escapes: 0 }
     }
 }
 
@@ -50,6 +55,7 @@ impl Validate for ShieldConfig {
     fn validate(&self) -> Result<(), FieldError> {
         validate::in_range("shield.horizon_s", self.horizon_s, 0.1, 10.0)?;
         validate::in_range("shield.inflation", self.inflation, 0.0, 1.0)?;
+        validate::count_in_range("shield.handover_after_escapes", self.handover_after_escapes, 0, 10_000)?;
         Ok(())
     }
 }
@@ -77,6 +83,11 @@ impl<C: LocalController> Shielded<C> {
     pub fn escapes(&self) -> usize {
         self.dwa.escapes()
     }
+
+    /// Whether DWA has taken over for the rest of the drive (`handover_after_escapes`).
+    pub fn handed_over(&self) -> bool {
+        self.cfg.handover_after_escapes > 0 && self.dwa.escapes() >= self.cfg.handover_after_escapes
+    }
 }
 
 impl<C: LocalController> LocalController for Shielded<C> {
@@ -87,7 +98,7 @@ impl<C: LocalController> LocalController for Shielded<C> {
         let (v, w) = env.action_to_command(proposed);
         // A robot that has not moved for DWA's stuck window is recovered by DWA whatever the
         // policy proposes (with `recover_stuck`): the policy that stalled it would stall it again.
-        let recover = self.cfg.recover_stuck && self.dwa.recovering();
+        let recover = (self.cfg.recover_stuck && self.dwa.recovering()) || self.handed_over();
         if !recover && self.dwa.admissible(&env.pose(), v, w, self.cfg.horizon_s, self.cfg.inflation) {
             Ok(proposed)
         } else {
@@ -96,8 +107,9 @@ impl<C: LocalController> LocalController for Shielded<C> {
         }
     }
 
-    /// The policy's rule: the follower turns it in place toward a waypoint behind it.
+    /// The policy's rule (the follower turns it in place toward a waypoint behind it), DWA's
+    /// once DWA has taken over.
     fn turns_in_place(&self) -> bool {
-        self.policy.turns_in_place()
+        if self.handed_over() { self.dwa.turns_in_place() } else { self.policy.turns_in_place() }
     }
 }
