@@ -151,4 +151,6 @@ fn eval_runs_the_shielded_policy_and_counts_its_overrides() {
     assert!(records.iter().all(|r| r["outcome"] != "collision"), "{records:?}");
     let overrides: u64 = records.iter().map(|r| r["overrides"].as_u64().expect("overrides counted")).sum();
     assert!(overrides > 0);
+    // Without a handover set, no record speaks of one.
+    assert!(records.iter().all(|r| r.get("handed_over").is_none()), "{records:?}");
 }

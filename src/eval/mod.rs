@@ -504,6 +504,7 @@ impl Evaluator {
             turn_steps: None,
             escapes: None,
             overrides: None,
+            handed_over: None,
             replans: None,
             edges_checked: planned.as_ref().and_then(|p| p.drivable).map(|c| c.checked),
             edges_dropped: planned.as_ref().and_then(|p| p.drivable).map(|c| c.dropped),
@@ -565,6 +566,7 @@ impl Evaluator {
                 if let Some(s) = &shielded {
                     record.overrides = Some(s.overrides());
                     record.escapes = Some(s.escapes());
+                    record.handed_over = (self.cfg.shield.handover_after_escapes > 0).then(|| s.handed_over());
                 }
                 if !method.policy_alone() {
                     record.switches = Some(wd.switches.len());

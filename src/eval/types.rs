@@ -256,6 +256,10 @@ pub struct RunRecord {
     /// Steps DWA drove instead of the policy (`prm-ddpg-shield`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub overrides: Option<usize>,
+    /// Whether DWA drove the end of the drive alone (`shield.handover_after_escapes`), for
+    /// `prm-ddpg-shield` with a handover set.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub handed_over: Option<bool>,
     /// Routes planned again when stuck (`nav.replan`), for the waypoint followers.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub replans: Option<usize>,
