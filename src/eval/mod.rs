@@ -268,9 +268,12 @@ impl Evaluator {
             (route, None)
         } else {
             let actual = unseen::driven_world(known, &unseen)?;
+            let reference = self.shortest(&actual, start, goal)?;
+            // A diagnostic: where the reference cannot answer for a wider disc the case is
+            // left unmeasured (and out of the squeeze count) rather than failing the run.
             let widest =
-                widest_radius(&actual, self.radius(), &start, &goal, &self.cfg.planner.reference, WAY_SPARE_SPAN)?;
-            (self.shortest(&actual, start, goal)?, widest.map(|w| w - self.radius()))
+                widest_radius(&actual, self.radius(), &start, &goal, &self.cfg.planner.reference, WAY_SPARE_SPAN);
+            (reference, widest.ok().flatten().map(|w| w - self.radius()))
         };
         Ok(Case {
             start: Pose::new(start.x, start.y, heading),
