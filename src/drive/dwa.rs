@@ -591,15 +591,8 @@ impl Dwa {
 
     /// Adds the scan's hits to the memory and forgets hits older than `memory_s`.
     fn remember(&mut self, pose: &Pose, ranges: &[Real], now: Real) {
-        let origin = pose.position();
-        let max_range = self.lidar.config.max_range;
         let cell = self.cfg.memory_cell;
-        for (r, a) in ranges.iter().zip(self.lidar.angles()) {
-            if *r >= max_range - MISS_TOLERANCE || !r.is_finite() {
-                continue;
-            }
-            let (s, c) = (pose.theta + a).sin_cos();
-            let at = Point::new(origin.x + r * c, origin.y + r * s);
+        for at in self.lidar.hits(pose, ranges) {
             let key = ((at.x / cell).floor() as i64, (at.y / cell).floor() as i64);
             self.memory.insert(key, Hit { at, time_s: now });
         }

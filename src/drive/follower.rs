@@ -165,12 +165,8 @@ impl SeenHits {
     /// Adds the hits of `env`'s latest scan (beams that ended before the maximum range).
     fn add_scan(&mut self, env: &NavEnv) {
         let pose = env.pose();
-        let max = env.lidar().config.max_range;
-        for (&r, &a) in env.scan().iter().zip(env.lidar().angles()) {
-            if r < max - 1e-9 {
-                let hit = Point::new(pose.x + r * (pose.theta + a).cos(), pose.y + r * (pose.theta + a).sin());
-                self.cells.insert(((hit.x / HIT_CELL).floor() as i64, (hit.y / HIT_CELL).floor() as i64), hit);
-            }
+        for hit in env.lidar().hits(&pose, env.scan()) {
+            self.cells.insert(((hit.x / HIT_CELL).floor() as i64, (hit.y / HIT_CELL).floor() as i64), hit);
         }
     }
 

@@ -14,7 +14,7 @@ use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 use crate::error::FieldError;
-use crate::sim::geometry::Real;
+use crate::sim::geometry::{Point, Real};
 use crate::sim::robot::Pose;
 use crate::sim::world::World;
 use crate::validate::{self, Validate};
@@ -139,6 +139,17 @@ impl Lidar {
                 rays.iter().map(|a| world.cast_ray(&origin, pose.theta + a, hi).unwrap_or(hi)).fold(hi, Real::min);
             *r = hit.clamp(lo, hi);
         }
+    }
+
+    /// Where the beams of `ranges`, a scan taken from `pose`, hit something: one point per
+    /// beam that ended before the maximum range (within 1e-9 m; a non-finite range is no
+    /// hit), in beam order. What DWA remembers and a replan adds to the map.
+    pub fn hits<'a>(&'a self, pose: &'a Pose, ranges: &'a [Real]) -> impl Iterator<Item = Point> + 'a {
+        let max = self.config.max_range;
+        ranges.iter().zip(&self.angles).filter(move |(r, _)| r.is_finite() && **r < max - 1e-9).map(|(r, a)| {
+            let (s, c) = (pose.theta + a).sin_cos();
+            Point::new(pose.x + r * c, pose.y + r * s)
+        })
     }
 
     /// Noise-free scan from `pose`.
