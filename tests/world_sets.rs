@@ -107,11 +107,43 @@ fn many_worlds_with_unseen_obstacles_train_reproducibly_and_resume_bit_for_bit()
     assert!(e.contains("map.validation_generate"), "{e}");
 }
 
+/// The maps of the episodes a run logged (`episodes.csv`'s `map` column).
+fn episode_maps(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
+    let col = text.lines().next().unwrap().split(',').position(|c| c == "map").unwrap();
+    text.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().to_string()).collect()
+}
+
+#[test]
+fn files_share_sets_how_often_the_map_files_are_drawn() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg_path = many_worlds(dir.path());
+    let cfg = ExperimentConfig::load(&cfg_path).unwrap();
+    let names: Vec<String> = load_train_worlds(&cfg, &cfg_path).unwrap().iter().map(|w| w.name().to_string()).collect();
+    let mut seen = Vec::new();
+    for share in [1.0, 0.0] {
+        let out = dir.path().join(format!("share-{share}"));
+        run(&cfg_path, &out, false, |c| {
+            c.map.files_share = Some(share);
+            c.env.max_steps = 40;
+        });
+        let maps = episode_maps(&out);
+        let on_files = maps.iter().filter(|m| ["0", "1", "a", "b"].contains(&m.as_str())).count();
+        // Environment i starts on map i % 5; every later episode is drawn.
+        let first = cfg.train.n_envs;
+        assert!(maps.len() >= 4 * first, "too few episodes to tell: {maps:?}");
+        let off = if share == 1.0 { maps.len() - on_files } else { on_files };
+        assert!(off <= first, "share {share}: episodes on {maps:?} (worlds {names:?})");
+        seen.push(maps);
+    }
+    assert_ne!(seen[0], seen[1]);
+}
+
 #[test]
 fn world_lists_that_cannot_be_held_out_or_read_are_refused_naming_the_key() {
     let dir = tempfile::tempdir().unwrap();
     let base = common::small_experiment(&[]);
-    let cases: [(&str, &[&str]); 6] = [
+    let cases: [(&str, &[&str]); 9] = [
         ("generate = [{ kind = \"swamp\", seeds = [0, 3] }]", &["map.generate[0].kind", "swamp", "forest"]),
         ("generate = [{ kind = \"forest\", seeds = [5, 5] }]", &["map.generate[0].seeds", "first < end"]),
         ("generate = [{ kind = \"forest\", seeds = [0, 3], density = 5.0 }]", &["map.generate[0].density"]),
@@ -121,6 +153,9 @@ fn world_lists_that_cannot_be_held_out_or_read_are_refused_naming_the_key() {
         ),
         ("validation = [\"open.toml\"]", &["map.validation", "also a training map"]),
         ("generate = [{ kind = \"forest\", seeds = [0, 3], colour = 1 }]", &["colour"]),
+        ("files_share = 0.5", &["map.files_share", "map.generate"]),
+        ("generate = [{ kind = \"forest\", seeds = [0, 3] }]\nfiles_share = 0.5", &["map.files_share", "map_order"]),
+        ("generate = [{ kind = \"forest\", seeds = [0, 3] }]\nfiles_share = 1.5", &["map.files_share", "1.5"]),
     ];
     for (i, (extra, needles)) in cases.iter().enumerate() {
         let sub = dir.path().join(format!("case{i}"));

@@ -32,6 +32,12 @@ pub struct MapSection {
     pub validation: Vec<String>,
     /// Generated validation worlds: seeds apart from every training family of the same kind.
     pub validation_generate: Vec<GenerateSpec>,
+    /// Share of training resets that draw among the maps of `train` (files and folders) rather
+    /// than the generated families, with `scenario.map_order = "random"`. Unset: every world
+    /// alike, so two maps beside 800 generated worlds get one reset in 400. A policy that must
+    /// also drive the paper's maps well sees them this often whatever the number of worlds.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub files_share: Option<Real>,
 }
 
 impl Default for MapSection {
@@ -41,6 +47,7 @@ impl Default for MapSection {
             generate: Vec::new(),
             validation: Vec::new(),
             validation_generate: Vec::new(),
+            files_share: None,
         }
     }
 }
@@ -161,6 +168,16 @@ impl MapSection {
                 }
             }
         }
+        if let Some(share) = self.files_share {
+            crate::validate::in_range("map.files_share", share, 0.0, 1.0)?;
+            if self.train.is_empty() || self.generate.is_empty() {
+                return Err(FieldError::new(
+                    "map.files_share",
+                    share,
+                    "shares the resets between the maps of map.train and the families of map.generate: name both, or leave map.files_share out",
+                ));
+            }
+        }
         if let Some(shared) = self.validation.iter().find(|v| self.train.contains(v)) {
             return Err(FieldError::new(
                 "map.validation",
@@ -169,6 +186,11 @@ impl MapSection {
             ));
         }
         Ok(())
+    }
+
+    /// How many worlds the training families generate (they follow the maps of `train`).
+    pub fn generated_count(&self) -> usize {
+        self.generate.iter().map(|s| s.seed_range().count()).sum()
     }
 
     /// Whether validation worlds are named (else `best.bin` is picked on the training maps).

@@ -157,6 +157,13 @@ impl Validate for ExperimentConfig {
                 ),
             ));
         }
+        if self.map.files_share.is_some() && self.scenario.map_order != crate::env::MapOrder::Random {
+            return Err(FieldError::new(
+                "map.files_share",
+                self.map.files_share.unwrap_or_default(),
+                "draws a map at every reset: set scenario.map_order = \"random\" with it",
+            ));
+        }
         self.grid.validate()?;
         if self.task == Task::Grid && self.agent.algorithm != crate::rl::Algorithm::Dqn {
             return Err(FieldError::new(

@@ -72,6 +72,9 @@ pub struct VecEnv {
     obs_dim: usize,
     obs: Vec<f32>,
     next_obs: Vec<f32>,
+    /// `(files, share)`: the first `files` worlds get `share` of the random draws
+    /// ([`VecEnv::with_files_share`]); `None`: every world alike.
+    files_draw: Option<(usize, f64)>,
 }
 
 impl VecEnv {
@@ -124,6 +127,7 @@ impl VecEnv {
             obs_dim,
             obs: vec![0.0; n_envs * obs_dim],
             next_obs: vec![0.0; n_envs * obs_dim],
+            files_draw: None,
         };
         for i in 0..n_envs {
             v.reset_env(i, false)?;
@@ -189,11 +193,33 @@ impl VecEnv {
         self.envs[i].set_world(world)
     }
 
+    /// Gives the first `files` worlds (the maps of `[map] train`, ahead of the generated ones)
+    /// `share` of the random draws at resets (`map.files_share`), the others the rest.
+    pub fn with_files_share(mut self, files: usize, share: f64) -> Result<Self> {
+        if files == 0 || files >= self.worlds.len() || !(0.0..=1.0).contains(&share) {
+            return Err(Error::Usage(format!(
+                "map.files_share = {share} needs a share in [0, 1] and both map files and generated worlds ({files} of {} worlds are files)",
+                self.worlds.len()
+            )));
+        }
+        self.files_draw = Some((files, share));
+        Ok(self)
+    }
+
     /// The map environment `i` moves to after its episode (`scenario.map_order`).
     fn next_map(&mut self, i: usize) -> usize {
-        match self.scenario.map_order {
-            MapOrder::Turn => (self.slots[i].map + 1) % self.worlds.len(),
-            MapOrder::Random => self.slots[i].scenario_rng.random_range(0..self.worlds.len()),
+        let n = self.worlds.len();
+        let rng = &mut self.slots[i].scenario_rng;
+        match (self.scenario.map_order, self.files_draw) {
+            (MapOrder::Turn, _) => (self.slots[i].map + 1) % n,
+            (MapOrder::Random, None) => rng.random_range(0..n),
+            (MapOrder::Random, Some((files, share))) => {
+                if rng.random::<f64>() < share {
+                    rng.random_range(0..files)
+                } else {
+                    rng.random_range(files..n)
+                }
+            }
         }
     }
 

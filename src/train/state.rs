@@ -347,7 +347,7 @@ impl Trainer {
     }
 
     fn make_envs(cfg: &ExperimentConfig, worlds: &[Arc<World>]) -> Result<VecEnv> {
-        VecEnv::new(
+        let envs = VecEnv::new(
             worlds.to_vec(),
             DiffDrive::new(cfg.robot.clone()),
             Lidar::new(cfg.lidar.clone()),
@@ -356,7 +356,11 @@ impl Trainer {
             cfg.scenario.clone(),
             cfg.train.n_envs,
             rng::derive_seed(cfg.seed, "env", 0),
-        )
+        )?;
+        match cfg.map.files_share {
+            Some(share) => envs.with_files_share(worlds.len().saturating_sub(cfg.map.generated_count()), share),
+            None => Ok(envs),
+        }
     }
 
     pub(super) fn resume(
