@@ -247,6 +247,37 @@ fn an_evaluation_that_would_hold_too_many_poses_is_refused_up_front() {
     assert!(t.elapsed() < Duration::from_secs(10), "refused only after {:?}", t.elapsed());
 }
 
+/// Regression: with `drive.time_per_metre_s` a long case may run far past `drive.time_limit_s`,
+/// which the up-front estimate counted alone: the cases' own limits are checked before any
+/// drive (500 FE cases at least 5 m long, 1000 s a metre: over 2.4 GiB of poses).
+#[test]
+fn an_evaluation_whose_per_metre_limits_would_hold_too_many_poses_is_refused_before_driving() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("eval");
+    let config = common::write(dir.path(), "long.toml", "[drive]\ntime_per_metre_s = 1000.0\n");
+    let t = Instant::now();
+    common::fails_with(
+        &[
+            "eval",
+            "--map",
+            "fe",
+            "--config",
+            &config,
+            "--methods",
+            "prm,rrt,dwa,prm-dwa",
+            "--scenarios",
+            "500",
+            "--trajectories",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &["--trajectories would hold up to", "GiB", "drive.time_per_metre_s = 1000"],
+    );
+    // A guard against a hang (driving these runs would take hours), not a speed measurement.
+    assert!(t.elapsed() < Duration::from_secs(300), "refused only after {:?}", t.elapsed());
+    assert!(!out.join("results.json").exists());
+}
+
 /// Regression: `eval --out EXISTING_FILE` failed only after the whole evaluation.
 #[test]
 fn eval_refuses_an_output_that_is_a_file_before_it_evaluates() {

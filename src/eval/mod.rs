@@ -212,21 +212,10 @@ impl Evaluator {
             )));
         }
         if self.keep_trajectories {
-            let cases = scenarios.unwrap_or(1) as u64;
-            let runs = cases * plan.runs as u64 * plan.methods.len() as u64;
-            let poses = runs * (self.cfg.drive.max_steps(self.cfg.robot.dt) as u64 + 1);
-            let bytes = poses.saturating_mul(std::mem::size_of::<Pose>() as u64);
-            if bytes > MAX_TRAJECTORY_BYTES {
-                return Err(Error::Usage(format!(
-                    "--trajectories would hold up to {:.1} GiB of poses ({runs} runs of up to {} steps each, \
-                     drive.time_limit_s = {} s), more than the {} GiB allowed: lower --scenarios or --runs, \
-                     lower drive.time_limit_s, or leave out --trajectories",
-                    bytes as f64 / (1u64 << 30) as f64,
-                    self.cfg.drive.max_steps(self.cfg.robot.dt),
-                    self.cfg.drive.time_limit_s,
-                    MAX_TRAJECTORY_BYTES >> 30
-                )));
-            }
+            // A lower bound when the limit grows with the route (`drive.time_per_metre_s`):
+            // `evaluate` checks again with every case's own limit once the routes are known.
+            let steps = self.cfg.drive.max_steps(self.cfg.robot.dt) as u64;
+            self.check_trajectory_bytes(scenarios.unwrap_or(1) as u64 * (steps + 1), plan)?;
         }
         if plan.methods.is_empty() {
             return Err(Error::Usage(format!("no methods to evaluate: name some of {}", Method::names())));
@@ -304,9 +293,38 @@ impl Evaluator {
         }
     }
 
+    /// Refuses `--trajectories` when every method's runs of cases holding `poses_per_run` poses
+    /// in all (summed over the cases, one run each) would take more than
+    /// [`MAX_TRAJECTORY_BYTES`].
+    fn check_trajectory_bytes(&self, poses_per_run: u64, plan: &EvalPlan) -> Result<()> {
+        let runs = plan.runs as u64 * plan.methods.len() as u64;
+        let bytes = poses_per_run.saturating_mul(runs).saturating_mul(std::mem::size_of::<Pose>() as u64);
+        if bytes <= MAX_TRAJECTORY_BYTES {
+            return Ok(());
+        }
+        let drive = &self.cfg.drive;
+        Err(Error::Usage(format!(
+            "--trajectories would hold up to {:.1} GiB of poses ({} methods x {} runs a case, drive.time_limit_s = {} s, \
+             drive.time_per_metre_s = {} s), more than the {} GiB allowed: lower --scenarios or --runs, lower \
+             drive.time_limit_s or drive.time_per_metre_s, or leave out --trajectories",
+            bytes as f64 / (1u64 << 30) as f64,
+            plan.methods.len(),
+            plan.runs,
+            drive.time_limit_s,
+            drive.time_per_metre_s,
+            MAX_TRAJECTORY_BYTES >> 30
+        )))
+    }
+
     /// Runs every case; `scenarios` says whether cases are random pairs run once each (and
     /// seeded by case) or the query run over planner seeds (seeded by run).
     fn evaluate(&self, known: Arc<World>, cases: Vec<Case>, plan: &EvalPlan, scenarios: bool) -> Result<Evaluation> {
+        if self.keep_trajectories && self.cfg.drive.time_per_metre_s > 0.0 {
+            let dt = self.cfg.robot.dt;
+            let poses: u64 =
+                cases.iter().map(|c| self.cfg.drive.for_shortest(c.reference_length).max_steps(dt) as u64 + 1).sum();
+            self.check_trajectory_bytes(poses, plan)?;
+        }
         let mut records = Vec::new();
         let mut shown = Vec::new();
         let mut trajectories = Vec::new();
