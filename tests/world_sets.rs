@@ -135,6 +135,26 @@ fn files_share_sets_how_often_the_map_files_are_drawn() {
         let off = if share == 1.0 { maps.len() - on_files } else { on_files };
         assert!(off <= first, "share {share}: episodes on {maps:?} (worlds {names:?})");
         seen.push(maps);
+        // eval replaces the policy's [scenario] with its own: the share must not be refused.
+        let eval_out = dir.path().join(format!("eval-{share}"));
+        let map = dir.path().join("maps").join("b.toml");
+        succeeds(&[
+            "eval",
+            "--checkpoint",
+            out.to_str().unwrap(),
+            "--map",
+            map.to_str().unwrap(),
+            "--scenarios",
+            "2",
+            "--min-distance",
+            "1",
+            "--methods",
+            "prm-ddpg",
+            "--no-figures",
+            "--out",
+            eval_out.to_str().unwrap(),
+        ]);
+        assert!(eval_out.join("results.json").exists());
     }
     assert_ne!(seen[0], seen[1]);
 }

@@ -225,6 +225,9 @@ pub fn run(args: EvalArgs) -> Result<()> {
     // from the settings file (or the defaults), and so does how random cases are drawn: every
     // policy meets the same cases whatever scenarios it trained on.
     cfg.scenario = settings.scenario;
+    // How training drew its maps means nothing here, and it is checked against the scenario
+    // order just replaced: a policy trained with map.files_share would be refused.
+    cfg.map.files_share = None;
     cfg.planner = settings.planner;
     cfg.nav = settings.nav;
     cfg.drive = settings.drive;
