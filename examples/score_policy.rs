@@ -9,7 +9,9 @@
 //!
 //! Besides the rates it splits success by whether the goal is in line of sight of the start
 //! (the segment is free for the robot's radius), because that is where a memoryless policy
-//! fails, and lists each failure so it can be looked at with `eval`.
+//! fails, counts the scenarios no controller can finish in time (the shortest path for the
+//! robot's disc is longer than `v_max` drives in the episode: a ceiling on any success rate),
+//! and lists each failure so it can be looked at with `eval`.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -55,6 +57,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             group.len()
         );
     }
+    // The robot drives at most v_max a step; arriving within the goal tolerance is enough.
+    let reach = cfg.robot.v_max * cfg.robot.dt * steps as f64 + cfg.reward.goal_tolerance;
+    let mut too_far = 0;
+    for sc in &scenarios {
+        let plan = prm_ddpg::planning::reference::reference_path(
+            &world,
+            cfg.robot.radius,
+            &sc.start.position(),
+            &sc.goal,
+            &cfg.planner.reference,
+        )?;
+        if plan.path.as_ref().is_none_or(|p| p.length() > reach) {
+            too_far += 1;
+        }
+    }
+    println!(
+        "  out of reach in {steps} steps (shortest path over {reach:.1} m, or none): {too_far}/{n}, a ceiling of {:.1}%",
+        100.0 * (n - too_far) as f64 / n as f64
+    );
     for (i, (r, sc)) in rollouts.iter().zip(&scenarios).enumerate() {
         if r.outcome != Outcome::Arrived {
             println!(
