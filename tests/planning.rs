@@ -687,4 +687,7 @@ fn widest_radius_measures_the_room_the_best_way_leaves() {
     assert_eq!(widest_radius(&closed, R, &s, &g, &cfg, 0.2).unwrap(), None);
     let open = World::new("open", 6.0, 4.0, vec![]).unwrap();
     assert_eq!(widest_radius(&open, R, &s, &g, &cfg, 0.2).unwrap(), Some(R + 0.2));
+    // Told that the robot's disc has a way, widen_way gives the same answers.
+    assert_eq!(widen_way(&narrow_gap(), R, &s, &g, &cfg, 0.2).unwrap(), widest);
+    assert_eq!(widen_way(&open, R, &s, &g, &cfg, 0.2).unwrap(), R + 0.2);
 }

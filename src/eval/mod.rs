@@ -32,7 +32,7 @@ use crate::env::{ProgressMetric, ScenarioConfig};
 use crate::error::{Error, Result};
 use crate::experiment::make_env;
 use crate::planning::{
-    Path, Planned, PlannerKind, plan_once, plan_prm_drivable, plan_relaxing, reference_path, widest_radius,
+    Path, Planned, PlannerKind, plan_once, plan_prm_drivable, plan_relaxing, reference_path, widen_way,
 };
 use crate::rl::Learner;
 use crate::rng;
@@ -259,10 +259,10 @@ impl Evaluator {
             let actual = unseen::driven_world(known, &unseen)?;
             let reference = self.shortest(&actual, start, goal)?;
             // A diagnostic: where the reference cannot answer for a wider disc the case is
-            // left unmeasured (and out of the squeeze count) rather than failing the run.
-            let widest =
-                widest_radius(&actual, self.radius(), &start, &goal, &self.cfg.planner.reference, WAY_SPARE_SPAN);
-            (reference, widest.ok().flatten().map(|w| w - self.radius()))
+            // left unmeasured (and out of the squeeze count) rather than failing the run. The
+            // robot's own disc has just been solved above.
+            let widest = widen_way(&actual, self.radius(), &start, &goal, &self.cfg.planner.reference, WAY_SPARE_SPAN);
+            (reference, widest.ok().map(|w| w - self.radius()))
         };
         Ok(Case {
             start: Pose::new(start.x, start.y, heading),

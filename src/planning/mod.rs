@@ -40,7 +40,7 @@ pub use ga::{Ga, GaConfig};
 pub use path::{CornerConfig, Path, PathMetrics, count_corners, simplify_rdp};
 pub use plan::{Plan, PlanStatus, check_query};
 pub use prm::{DrivableChecks, Prm, PrmConfig};
-pub use reference::{ReferenceConfig, reference_path, reference_path_outlines, widest_radius};
+pub use reference::{ReferenceConfig, reference_path, reference_path_outlines, widen_way, widest_radius};
 pub use rrt::{RrtConfig, RrtPlan, Tree, rrt};
 pub use shortcut::shortcut;
 

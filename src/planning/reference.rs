@@ -229,13 +229,26 @@ pub fn widest_radius(
     config: &ReferenceConfig,
     span: Real,
 ) -> Result<Option<Real>> {
-    let way = |r: Real| Ok::<_, Error>(reference_path(world, r, start, goal, config)?.status.is_solved());
-    if !way(radius)? {
+    if !reference_path(world, radius, start, goal, config)?.status.is_solved() {
         return Ok(None);
     }
+    widen_way(world, radius, start, goal, config, span).map(Some)
+}
+
+/// [`widest_radius`] for a query the caller has just solved for a disc of `radius` (as `eval`
+/// has, for the robot): the same answer without asking the reference planner that again.
+pub fn widen_way(
+    world: &World,
+    radius: Real,
+    start: &Point,
+    goal: &Point,
+    config: &ReferenceConfig,
+    span: Real,
+) -> Result<Real> {
+    let way = |r: Real| Ok::<_, Error>(reference_path(world, r, start, goal, config)?.status.is_solved());
     let (mut lo, mut hi) = (radius, radius + span.max(0.0));
     if way(hi)? {
-        return Ok(Some(hi));
+        return Ok(hi);
     }
     for _ in 0..WIDEST_STEPS {
         let mid = 0.5 * (lo + hi);
@@ -245,7 +258,7 @@ pub fn widest_radius(
             hi = mid;
         }
     }
-    Ok(Some(lo))
+    Ok(lo)
 }
 
 /// The answer both methods give before any search: a failed query (start or goal not free,
