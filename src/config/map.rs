@@ -34,8 +34,8 @@ pub struct MapSection {
     pub validation_generate: Vec<GenerateSpec>,
     /// Share of training resets that draw among the maps of `train` (files and folders) rather
     /// than the generated families, with `scenario.map_order = "random"`. Unset: every world
-    /// alike, so two maps beside 800 generated worlds get one reset in 400. A policy that must
-    /// also drive the paper's maps well sees them this often whatever the number of worlds.
+    /// alike, so each of two maps beside 800 generated worlds gets one reset in 401; with a
+    /// share they get it whatever the number of generated worlds.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub files_share: Option<Real>,
 }
