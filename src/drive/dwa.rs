@@ -45,9 +45,8 @@ use crate::sim::robot::{DiffDrive, Pose, integrate, wrap_angle};
 use crate::sim::world::World;
 use crate::validate::{self, Validate};
 
-/// A beam reading within this of the lidar's maximum range counts as "nothing hit", metres:
-/// the lidar reports a miss as exactly the maximum range.
-const MISS_TOLERANCE: Real = 1e-9;
+/// Seconds of rounding allowed when forgetting hits: a hit exactly `memory_s` old is kept.
+const MEMORY_TIME_TOLERANCE: Real = 1e-9;
 /// Largest number of remembered points; beyond it the oldest are dropped first. 360 beams for
 /// 15 s at 10 Hz would be 54,000 points, but the memory is a grid of `memory_cell` cells, so
 /// this bounds only pathological configs (a 0.005 m cell on a large map).
@@ -597,7 +596,7 @@ impl Dwa {
             self.memory.insert(key, Hit { at, time_s: now });
         }
         let oldest = now - self.cfg.memory_s;
-        self.memory.retain(|_, h| h.time_s >= oldest - MISS_TOLERANCE);
+        self.memory.retain(|_, h| h.time_s >= oldest - MEMORY_TIME_TOLERANCE);
         if self.memory.len() > MAX_MEMORY_POINTS {
             let mut times: Vec<Real> = self.memory.values().map(|h| h.time_s).collect();
             times.sort_by(Real::total_cmp);

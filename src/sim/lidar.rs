@@ -19,6 +19,10 @@ use crate::sim::robot::Pose;
 use crate::sim::world::World;
 use crate::validate::{self, Validate};
 
+/// A beam reading within this of the maximum range counts as "nothing hit", metres: a miss
+/// reads exactly the maximum range.
+pub const MISS_TOLERANCE: Real = 1e-9;
+
 /// Most beams a scan may have: beyond this the observation would dwarf everything else.
 pub const MAX_BEAMS: usize = 1_024;
 
@@ -142,11 +146,11 @@ impl Lidar {
     }
 
     /// Where the beams of `ranges`, a scan taken from `pose`, hit something: one point per
-    /// beam that ended before the maximum range (within 1e-9 m; a non-finite range is no
-    /// hit), in beam order. What DWA remembers and a replan adds to the map.
+    /// beam that ended before the maximum range (within [`MISS_TOLERANCE`]; a non-finite range
+    /// is no hit), in beam order. What DWA remembers and a replan adds to the map.
     pub fn hits<'a>(&'a self, pose: &'a Pose, ranges: &'a [Real]) -> impl Iterator<Item = Point> + 'a {
-        let max = self.config.max_range;
-        ranges.iter().zip(&self.angles).filter(move |(r, _)| r.is_finite() && **r < max - 1e-9).map(|(r, a)| {
+        let max = self.config.max_range - MISS_TOLERANCE;
+        ranges.iter().zip(&self.angles).filter(move |(r, _)| r.is_finite() && **r < max).map(|(r, a)| {
             let (s, c) = (pose.theta + a).sin_cos();
             Point::new(pose.x + r * c, pose.y + r * s)
         })
