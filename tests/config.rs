@@ -59,6 +59,11 @@ fn bad_values_name_file_key_and_range() {
     assert!(e.contains("scenario.max_distance"), "{e}");
     let e = load_text("[map]\ntrain = []\n");
     assert!(e.contains("map.train"), "{e}");
+    let e = load_text("[scenario]\nroute_share = 1.5\n");
+    assert!(e.contains("scenario.route_share = 1.5"), "{e}");
+    // A route that switches within the goal tolerance would end its episodes at a waypoint.
+    let e = load_text("[scenario]\nroute_share = 0.5\n[nav]\nswitch_radius = 0.2\n");
+    assert!(e.contains("nav.switch_radius = 0.2") && e.contains("scenario.route_share = 0"), "{e}");
     let e = load_text("[reward]\ngeodesic_margin = -0.1\n");
     assert!(e.contains("reward.geodesic_margin = -0.1"), "{e}");
     let e = load_text("[reward]\ngeodesic_margin_weight = 0.5\n");

@@ -32,7 +32,7 @@ fn many_worlds(dir: &Path) -> std::path::PathBuf {
              generate = [{ kind = \"forest\", seeds = [0, 3], width = 10.0, height = 10.0 }]\n\
              validation_generate = [{ kind = \"rooms\", seeds = [100, 102], width = 12.0, height = 10.0 }]",
         )
-        .replace("[env]", "unseen = 2\nunseen_share = 0.8\nmap_order = \"random\"\n[env]");
+        .replace("[env]", "unseen = 2\nunseen_share = 0.8\nmap_order = \"random\"\nroute_share = 0.5\n[env]");
     experiment(dir, &body)
 }
 
@@ -92,6 +92,10 @@ fn many_worlds_with_unseen_obstacles_train_reproducibly_and_resume_bit_for_bit()
     let c = dir.path().join("c");
     run(&cfg_path, &c, false, |c| c.scenario.unseen = 0);
     assert_ne!(actor(&a), actor(&c));
+    // So did the route episodes.
+    let r = dir.path().join("r");
+    run(&cfg_path, &r, false, |c| c.scenario.route_share = 0.0);
+    assert_ne!(actor(&a), actor(&r));
     // A resume whose validation worlds changed is refused.
     let e = train(
         {
@@ -105,6 +109,85 @@ fn many_worlds_with_unseen_obstacles_train_reproducibly_and_resume_bit_for_bit()
     .unwrap_err()
     .to_string();
     assert!(e.contains("map.validation_generate"), "{e}");
+}
+
+/// Turns toward the goal and drives at full speed when roughly facing it (the observation's
+/// goal angle is its third value from the end).
+fn steer(obs: &[f32]) -> prm_ddpg::Result<[f32; 2]> {
+    let angle = obs[obs.len() - 3];
+    Ok([if angle.abs() < 0.1 { 1.0 } else { -1.0 }, (4.0 * angle).clamp(-1.0, 1.0)])
+}
+
+#[test]
+fn route_episodes_give_the_policy_the_waypoints_eval_s_follower_gives() {
+    use std::sync::Arc;
+
+    use prm_ddpg::drive::{DriveLimits, NavConfig, drive_waypoints};
+    use prm_ddpg::env::{EnvConfig, NavEnv, RewardConfig, RouteTraining, ScenarioConfig, VecEnv};
+    use prm_ddpg::planning::PlannerConfig;
+    use prm_ddpg::sim::lidar::{Lidar, LidarConfig};
+    use prm_ddpg::sim::robot::{DiffDrive, RobotConfig};
+
+    let world = Arc::new(prm_ddpg::sim::maps::load_map(Path::new("fe")).unwrap().world);
+    let nav = NavConfig::default();
+    let (robot, lidar) = (DiffDrive::new(RobotConfig::default()), Lidar::new(LidarConfig::default()));
+    let routes = RouteTraining { share: 1.0, rule: nav.waypoint_rule(), planner: PlannerConfig::default() };
+    let mut v = VecEnv::new(
+        vec![world.clone()],
+        robot.clone(),
+        lidar.clone(),
+        EnvConfig::default(),
+        RewardConfig::default(),
+        ScenarioConfig::default(),
+        1,
+        5,
+    )
+    .unwrap()
+    .with_routes(routes)
+    .unwrap();
+    // Eval's follower with the same limits, never turning in place (training does not).
+    let limits =
+        DriveLimits { goal_tolerance: 0.2, time_limit_s: 60.0, turn_in_place_deg: 180.0, time_per_metre_s: 0.0 };
+    let (mut results, mut finished) = (Vec::new(), Vec::new());
+    let (mut compared, mut switched) = (0, 0);
+    for _ in 0..40 {
+        let (start, route) = (v.envs()[0].pose(), v.route(0).to_vec());
+        assert!(!route.is_empty(), "PRM plans a route on FE");
+        let mut poses = vec![start];
+        let mut goals = vec![v.envs()[0].goal()];
+        let mut obs = v.observations().to_vec();
+        loop {
+            let a = steer(&obs).unwrap();
+            v.step(&a, &mut results, &mut finished).unwrap();
+            if !finished.is_empty() {
+                break; // The environment has already moved on to its next episode.
+            }
+            poses.push(v.envs()[0].pose());
+            goals.push(v.envs()[0].goal());
+            obs = v.observations().to_vec();
+        }
+        let outcome = finished[0].outcome;
+        let mut env = NavEnv::new(
+            world.clone(),
+            robot.clone(),
+            lidar.clone(),
+            EnvConfig::default(),
+            RewardConfig::default(),
+            prm_ddpg::rng::stream(0, "t", 0),
+        )
+        .unwrap();
+        let drive = drive_waypoints(&mut env, &world, &route, start, &nav, &limits, steer).unwrap();
+        // The follower's trajectory also holds the last pose, which the reset replaced.
+        assert_eq!(drive.drive.trajectory.len(), finished[0].length + 1);
+        assert_eq!(drive.drive.trajectory[..poses.len()], poses[..], "the route episode drove as eval's follower does");
+        assert_eq!(drive.drive.outcome, outcome);
+        // Every goal the policy saw is a waypoint of the route, taken up in order.
+        let index = |g: &prm_ddpg::sim::geometry::Point| route.iter().position(|w| w == g).unwrap();
+        assert!(goals.windows(2).all(|w| index(&w[0]) <= index(&w[1])), "{goals:?} along {route:?}");
+        switched += usize::from(goals.first() != goals.last());
+        compared += 1;
+    }
+    assert!(compared == 40 && switched >= 5, "{switched} of {compared} episodes moved on to another waypoint");
 }
 
 /// The maps of the episodes a run logged (`episodes.csv`'s `map` column).

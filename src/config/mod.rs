@@ -164,6 +164,19 @@ impl Validate for ExperimentConfig {
                 "draws a map at every reset: set scenario.map_order = \"random\" with it",
             ));
         }
+        let step = self.robot.v_max * self.robot.dt;
+        if self.scenario.route_share > 0.0 && self.nav.switch_radius <= self.reward.goal_tolerance + step {
+            return Err(FieldError::new(
+                "nav.switch_radius",
+                self.nav.switch_radius,
+                format!(
+                    "must exceed reward.goal_tolerance plus one step at v_max ({} m) with scenario.route_share > 0, so a route \
+                     moves on before the policy could arrive at a waypoint short of its end; raise nav.switch_radius or \
+                     set scenario.route_share = 0",
+                    self.reward.goal_tolerance + step
+                ),
+            ));
+        }
         self.grid.validate()?;
         if self.task == Task::Grid && self.agent.algorithm != crate::rl::Algorithm::Dqn {
             return Err(FieldError::new(

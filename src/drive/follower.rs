@@ -11,6 +11,8 @@ use serde::{Deserialize, Serialize};
 
 use super::{Drive, DriveLimits, Stepped, run_loop};
 use crate::env::NavEnv;
+pub use crate::env::route::SwitchReason;
+use crate::env::route::WaypointRule;
 use crate::error::{FieldError, Result};
 use crate::sim::geometry::{Point, Real};
 use crate::sim::outcome::Outcome;
@@ -83,6 +85,18 @@ impl Default for NavConfig {
     }
 }
 
+impl NavConfig {
+    /// The switching rule of these settings, which training's route episodes follow too.
+    pub fn waypoint_rule(&self) -> WaypointRule {
+        WaypointRule {
+            switch_radius: self.switch_radius,
+            line_of_sight: self.line_of_sight,
+            sight_margin: self.sight_margin,
+            max_skip_distance: self.max_skip_distance,
+        }
+    }
+}
+
 impl Validate for NavConfig {
     fn validate(&self) -> Result<(), FieldError> {
         validate::in_range("nav.switch_radius", self.switch_radius, 0.01, 100.0)?;
@@ -108,16 +122,6 @@ pub struct Switch {
     /// Why: the robot came within the switch radius of the previous one, or could see the
     /// new one.
     pub reason: SwitchReason,
-}
-
-/// Why the follower switched waypoints.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SwitchReason {
-    /// Within `switch_radius` of the current waypoint.
-    Reached,
-    /// The next waypoint is in clear line of sight.
-    LineOfSight,
 }
 
 /// A drive through waypoints: the drive itself and when each waypoint was taken up.
@@ -181,44 +185,6 @@ impl SeenHits {
             .map(|c| Obstacle::Circle { center: [c.x, c.y], radius: HIT_RADIUS })
             .collect();
         known.with_extra_obstacles(&discs).map_err(|e| crate::error::Error::internal(format!("seen obstacles: {e}")))
-    }
-}
-
-/// The waypoints to follow, with what choosing among them needs.
-struct Route<'a> {
-    /// The map line-of-sight checks read.
-    known: &'a World,
-    /// The robot's radius.
-    radius: Real,
-    /// The waypoints; the last is the goal.
-    waypoints: &'a [Point],
-    cfg: &'a NavConfig,
-}
-
-impl Route<'_> {
-    /// The waypoint to aim at from `pos` at `step`, starting at `current`, recording switches.
-    ///
-    /// First moves on while the current waypoint is within the switch radius; then, with line
-    /// of sight enabled, jumps to the farthest later waypoint that is visible on the known map
-    /// and within `max_skip_distance`, so one call can cut several corners of a zig-zag roadmap
-    /// path at once. The final waypoint is never left.
-    fn select(&self, current: usize, pos: &Point, step: usize, switches: &mut Vec<Switch>) -> usize {
-        let (wps, cfg) = (self.waypoints, self.cfg);
-        let mut k = current;
-        while k + 1 < wps.len() && (wps[k] - pos).norm() <= cfg.switch_radius {
-            k += 1;
-            switches.push(Switch { step, waypoint: k, reason: SwitchReason::Reached });
-        }
-        if cfg.line_of_sight
-            && let Some(j) = (k + 1..wps.len()).rev().find(|&j| {
-                (wps[j] - pos).norm() <= cfg.max_skip_distance
-                    && self.known.segment_free(pos, &wps[j], self.radius + cfg.sight_margin)
-            })
-        {
-            k = j;
-            switches.push(Switch { step, waypoint: k, reason: SwitchReason::LineOfSight });
-        }
-        k
     }
 }
 
@@ -317,7 +283,10 @@ pub fn drive_waypoints_replanning<C: LocalController + ?Sized>(
     let mut switches = Vec::new();
     let mut seen = SeenHits::default();
     let mut seen_map: Option<World> = None;
-    let mut k = Route { known, radius, waypoints: &wps, cfg }.select(0, &start.position(), 0, &mut switches);
+    let rule = cfg.waypoint_rule();
+    let mut k = rule.select(known, radius, &wps, 0, &start.position(), |waypoint, reason| {
+        switches.push(Switch { step: 0, waypoint, reason })
+    });
     env.reset(start, wps[k]);
     let (mut turn_steps, mut replans) = (0, 0);
     // Closest the robot came to its current waypoint, and the step it last came closer.
@@ -344,7 +313,8 @@ pub fn drive_waypoints_replanning<C: LocalController + ?Sized>(
             seen_map = Some(map);
         }
         let sight = seen_map.as_ref().unwrap_or(known);
-        let next = Route { known: sight, radius, waypoints: &wps, cfg }.select(k, &here, step, &mut switches);
+        let next = rule
+            .select(sight, radius, &wps, k, &here, |waypoint, reason| switches.push(Switch { step, waypoint, reason }));
         if next != k {
             k = next;
             env.set_goal(wps[k]);

@@ -68,6 +68,13 @@ pub struct ScenarioConfig {
     /// list, the default) or `"random"` (a uniform draw: with hundreds of generated worlds,
     /// turns would show each environment only a stretch of the list).
     pub map_order: MapOrder,
+    /// Fraction of training episodes that follow a route, as PRM-DDPG drives in `eval`
+    /// ([`crate::env::route`]): PRM plans a path from the start to the goal on the known map,
+    /// and the policy's goal is the waypoint `[nav]`'s switching rule picks, until the route's
+    /// end. Route episodes draw their start and goal without `in_sight` and `out_of_sight`
+    /// (the route decides what is in sight); where PRM finds no path the episode runs point to
+    /// point. Default 0: none, and the scenario stream is the one it was before this key.
+    pub route_share: Real,
 }
 
 /// How training environments go through their maps (`scenario.map_order`).
@@ -98,6 +105,7 @@ impl Default for ScenarioConfig {
             unseen: 0,
             unseen_share: 0.5,
             map_order: MapOrder::Turn,
+            route_share: 0.0,
         }
     }
 }
@@ -120,6 +128,7 @@ impl Validate for ScenarioConfig {
         }
         validate::count_in_range("scenario.unseen", self.unseen, 0, MAX_TRAINING_UNSEEN)?;
         validate::in_range("scenario.unseen_share", self.unseen_share, 0.0, 1.0)?;
+        validate::in_range("scenario.route_share", self.route_share, 0.0, 1.0)?;
         if self.max_distance < self.min_distance {
             return Err(FieldError::new(
                 "scenario.max_distance",
@@ -142,9 +151,16 @@ pub struct Scenario {
 
 impl ScenarioConfig {
     /// The same draw without the training curriculum: what evaluations sample from.
-    /// (`in_sight` stays: it defines the task, not a curriculum.)
+    /// (`in_sight` stays: it defines the task, not a curriculum; routes are driven by `eval`'s
+    /// own methods, so `route_share` goes.)
     pub fn uniform(&self) -> Self {
-        Self { out_of_sight: 0.0, retry_failed: 0.0, ..self.clone() }
+        Self { out_of_sight: 0.0, retry_failed: 0.0, route_share: 0.0, ..self.clone() }
+    }
+
+    /// The draw of a route episode's start and goal: no in-sight or hidden share, since the
+    /// route's waypoints decide what the policy is asked to reach.
+    pub fn for_routes(&self) -> Self {
+        Self { out_of_sight: 0.0, in_sight: 0.0, ..self.clone() }
     }
 
     /// Draws a scenario on `world` for a robot of `radius`; the clearances are at least the

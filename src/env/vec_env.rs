@@ -12,11 +12,13 @@ use serde::{Deserialize, Serialize};
 
 use rand::Rng;
 
+use super::route::RouteTraining;
 use super::scenario::MapOrder;
 use super::unseen;
 use super::{CostGrid, EnvConfig, NavEnv, NavState, Outcome, RewardConfig, Scenario, ScenarioConfig, StepResult};
 use crate::error::{Error, Result};
 use crate::rng::{self, StreamRng};
+use crate::sim::geometry::Point;
 use crate::sim::lidar::Lidar;
 use crate::sim::robot::DiffDrive;
 use crate::sim::world::{Obstacle, World};
@@ -50,6 +52,13 @@ struct Slot {
     /// rebuild the same world.
     #[serde(default)]
     unseen: Vec<Obstacle>,
+    /// The running episode's route when it follows one (`scenario.route_share`): the
+    /// waypoints after the start, the goal last; empty for a point-to-point episode.
+    #[serde(default)]
+    route: Vec<Point>,
+    /// Index into `route` of the waypoint the policy aims at.
+    #[serde(default)]
+    waypoint: usize,
 }
 
 /// The mutable state of a [`VecEnv`], for checkpoints.
@@ -75,6 +84,8 @@ pub struct VecEnv {
     /// `(files, share)`: the first `files` worlds get `share` of the random draws
     /// ([`VecEnv::with_files_share`]); `None`: every world alike.
     files_draw: Option<(usize, f64)>,
+    /// Route episodes ([`VecEnv::with_routes`]); `None`: every episode runs point to point.
+    routes: Option<RouteTraining>,
 }
 
 impl VecEnv {
@@ -116,6 +127,8 @@ impl VecEnv {
                 scenario_rng: rng::stream(seed, "scenario", i as u64),
                 current: None,
                 unseen: Vec::new(),
+                route: Vec::new(),
+                waypoint: 0,
             });
         }
         let mut v = Self {
@@ -128,6 +141,7 @@ impl VecEnv {
             obs: vec![0.0; n_envs * obs_dim],
             next_obs: vec![0.0; n_envs * obs_dim],
             files_draw: None,
+            routes: None,
         };
         for i in 0..n_envs {
             v.reset_env(i, false)?;
@@ -135,16 +149,19 @@ impl VecEnv {
         Ok(v)
     }
 
-    /// Starts environment `i` on its current map: its last scenario (and unseen obstacles)
-    /// again when `retry`, else a new draw.
+    /// Starts environment `i` on its current map: its last scenario (with its unseen obstacles
+    /// and route) again when `retry`, else a new draw.
     fn reset_env(&mut self, i: usize, retry: bool) -> Result<()> {
         let slot = &mut self.slots[i];
         let known = self.worlds[slot.map].clone();
         let radius = self.envs[i].robot().radius();
-        let (s, unseen) = match slot.current.filter(|_| retry) {
-            Some(s) => (s, std::mem::take(&mut slot.unseen)),
+        let (s, unseen, route) = match slot.current.filter(|_| retry) {
+            Some(s) => (s, std::mem::take(&mut slot.unseen), std::mem::take(&mut slot.route)),
             None => {
-                let s = self.scenario.sample(&known, radius, &mut slot.scenario_rng)?;
+                // Drawn only when routes are configured, so runs without keep their stream.
+                let routes = self.routes.as_ref().filter(|r| slot.scenario_rng.random::<f64>() < r.share);
+                let draw = if routes.is_some() { self.scenario.for_routes() } else { self.scenario.clone() };
+                let s = draw.sample(&known, radius, &mut slot.scenario_rng)?;
                 let u = unseen::draw_for_episode(
                     &known,
                     radius,
@@ -154,7 +171,11 @@ impl VecEnv {
                     self.scenario.unseen_share,
                     &mut slot.scenario_rng,
                 )?;
-                (s, u)
+                let route = match routes {
+                    Some(r) => r.plan(&known, radius, &s.start.position(), &s.goal, &mut slot.scenario_rng)?,
+                    None => None,
+                };
+                (s, u, route.unwrap_or_default())
             }
         };
         if self.scenario.retry_failed > 0.0 {
@@ -162,10 +183,39 @@ impl VecEnv {
         }
         slot.unseen = unseen;
         slot.reward = 0.0;
+        slot.route = route;
+        slot.waypoint = 0;
+        let goal = self.aim(i, &s.start.position()).unwrap_or(s.goal);
         self.put_world(i)?;
-        self.envs[i].reset(s.start, s.goal);
+        self.envs[i].reset(s.start, goal);
         self.envs[i].observe(&mut self.obs[i * self.obs_dim..(i + 1) * self.obs_dim]);
         Ok(())
+    }
+
+    /// Moves environment `i`'s route on to the waypoint the follower's rule picks from `pos`
+    /// and returns it; `None` for a point-to-point episode.
+    fn aim(&mut self, i: usize, pos: &Point) -> Option<Point> {
+        let (rules, slot) = (self.routes.as_ref()?, &mut self.slots[i]);
+        if slot.route.is_empty() {
+            return None;
+        }
+        let radius = self.envs[i].robot().radius();
+        slot.waypoint = rules.rule.select(&self.worlds[slot.map], radius, &slot.route, slot.waypoint, pos, |_, _| ());
+        Some(slot.route[slot.waypoint])
+    }
+
+    /// Makes `share` of the episodes follow a PRM route on the known map
+    /// (`scenario.route_share`) and starts every environment's episode again under that rule
+    /// (the first episodes were drawn by [`VecEnv::new`] without it).
+    pub fn with_routes(mut self, routes: RouteTraining) -> Result<Self> {
+        if !(0.0..=1.0).contains(&routes.share) {
+            return Err(Error::Usage(format!("scenario.route_share = {} must be in [0, 1]", routes.share)));
+        }
+        self.routes = Some(routes);
+        for i in 0..self.envs.len() {
+            self.reset_env(i, false)?;
+        }
+        Ok(self)
     }
 
     /// Gives environment `i` the world its slot names: the map itself (with its cached grid) or,
@@ -253,6 +303,12 @@ impl VecEnv {
         self.envs.iter().map(|e| e.pose().position()).collect()
     }
 
+    /// Environment `i`'s route: the waypoints its episode follows after the start, the goal
+    /// last, or empty when it runs point to point (`scenario.route_share`).
+    pub fn route(&self, i: usize) -> &[Point] {
+        self.slots.get(i).map_or(&[], |s| s.route.as_slice())
+    }
+
     /// The environments (read-only).
     pub fn envs(&self) -> &[NavEnv] {
         &self.envs
@@ -300,7 +356,17 @@ impl VecEnv {
                 }
                 self.reset_env(i, retry)?;
             } else {
-                self.obs[i * d..(i + 1) * d].copy_from_slice(&self.next_obs[i * d..(i + 1) * d]);
+                // A route moves on between steps: the step's reward and next observation were
+                // for the waypoint it drove toward, the next action sees the new one.
+                let pos = self.envs[i].pose().position();
+                if let Some(goal) = self.aim(i, &pos)
+                    && goal != self.envs[i].goal()
+                {
+                    self.envs[i].set_goal(goal);
+                    self.envs[i].observe(&mut self.obs[i * d..(i + 1) * d]);
+                } else {
+                    self.obs[i * d..(i + 1) * d].copy_from_slice(&self.next_obs[i * d..(i + 1) * d]);
+                }
             }
         }
         Ok(())

@@ -13,7 +13,7 @@ use super::{
     escape::{Escape, EscapeSlot},
 };
 use crate::config::ExperimentConfig;
-use crate::env::{VecEnv, VecEnvState};
+use crate::env::{RouteTraining, VecEnv, VecEnvState};
 use crate::error::{Error, Result};
 use crate::experiment::{
     EvalCase, EvalPoint, config_from_bundle, config_to_toml, eval_scenarios, map_fingerprints, write_policy,
@@ -357,10 +357,19 @@ impl Trainer {
             cfg.train.n_envs,
             rng::derive_seed(cfg.seed, "env", 0),
         )?;
-        match cfg.map.files_share {
-            Some(share) => envs.with_files_share(worlds.len().saturating_sub(cfg.map.generated_count()), share),
-            None => Ok(envs),
+        let envs = match cfg.map.files_share {
+            Some(share) => envs.with_files_share(worlds.len().saturating_sub(cfg.map.generated_count()), share)?,
+            None => envs,
+        };
+        if cfg.scenario.route_share > 0.0 {
+            let routes = RouteTraining {
+                share: cfg.scenario.route_share,
+                rule: cfg.nav.waypoint_rule(),
+                planner: cfg.planner.clone(),
+            };
+            return envs.with_routes(routes);
         }
+        Ok(envs)
     }
 
     pub(super) fn resume(
