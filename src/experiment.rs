@@ -8,12 +8,16 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{ExperimentConfig, GenerateSpec, resolve_relative};
-use crate::env::{NavEnv, Scenario, outcome_rates, rollout_envs, rollout_scenarios, unseen};
+use rand::Rng;
+
+use crate::env::route::{Following, RouteTraining};
+use crate::env::{NavEnv, Scenario, outcome_rates, rollout_following, rollout_scenarios, unseen};
 use crate::error::{Error, Result};
 use crate::io::{Bundle, crc32};
 use crate::rl::Learner;
 use crate::rng;
 use crate::run_dir::POLICY_FILES;
+use crate::sim::geometry::{Point, Real};
 use crate::sim::lidar::Lidar;
 use crate::sim::maps::{MAP_EXTENSIONS, load_map, maps_in_folder};
 use crate::sim::robot::DiffDrive;
@@ -46,21 +50,37 @@ pub struct EvalCase {
     pub scenario: Scenario,
     /// Obstacles the map does not show.
     pub unseen: Vec<Obstacle>,
+    /// The PRM route on the known map the case follows (the start left out, the goal last),
+    /// or empty for a point-to-point case (`train.eval_route_share`).
+    pub route: Vec<Point>,
 }
 
 /// The fixed evaluation set: scenarios spread over the evaluation worlds (the validation
 /// worlds, or the training maps when none are configured), seeded by the config, drawn without
 /// the training curriculum, with unseen obstacles drawn as training draws them.
+///
+/// With `train.eval_route_share` that share of the cases follows a PRM route on the known map,
+/// its start and goal drawn as a route episode of training draws them; the choice and the
+/// plans come from streams of their own, so without it the set is what it always was.
 pub fn eval_scenarios(cfg: &ExperimentConfig, worlds: &[Arc<World>]) -> Result<Vec<EvalCase>> {
     let mut out = Vec::with_capacity(cfg.train.eval_scenarios);
     let n_maps = worlds.len();
+    let (p2p, routed) = (cfg.scenario.uniform(), cfg.scenario.uniform().for_routes());
+    let routes = route_training(cfg, cfg.train.eval_route_share);
     for (m, world) in worlds.iter().enumerate() {
         let n = cfg.train.eval_scenarios / n_maps + usize::from(m < cfg.train.eval_scenarios % n_maps);
         let mut rng = rng::stream(cfg.seed, "eval-scenarios", m as u64);
         // A stream of its own (drawn from only with `scenario.unseen` > 0), so the scenarios
         // are those of a config without unseen obstacles.
         let mut unseen_rng = rng::stream(cfg.seed, "eval-scenarios-unseen", m as u64);
-        for s in cfg.scenario.uniform().sample_many(world, cfg.robot.radius, n, &mut rng)? {
+        let mut route_rng = rng::stream(cfg.seed, "eval-scenarios-routes", m as u64);
+        for _ in 0..n {
+            let follows = routes.share > 0.0 && route_rng.random::<Real>() < routes.share;
+            let s = if follows { &routed } else { &p2p }.sample(world, cfg.robot.radius, &mut rng)?;
+            let route = match follows {
+                true => routes.plan(world, cfg.robot.radius, &s.start.position(), &s.goal, &mut route_rng)?,
+                false => None,
+            };
             let unseen = unseen::draw_for_episode(
                 world,
                 cfg.robot.radius,
@@ -70,10 +90,16 @@ pub fn eval_scenarios(cfg: &ExperimentConfig, worlds: &[Arc<World>]) -> Result<V
                 cfg.scenario.unseen_share,
                 &mut unseen_rng,
             )?;
-            out.push(EvalCase { map: m, scenario: s, unseen });
+            out.push(EvalCase { map: m, scenario: s, unseen, route: route.unwrap_or_default() });
         }
     }
     Ok(out)
+}
+
+/// What route episodes of `share` need from the experiment: the follower's rule of `[nav]` and
+/// PRM's settings of `[planner]`, as `eval`'s PRM-DDPG plans and follows its routes.
+pub fn route_training(cfg: &ExperimentConfig, share: Real) -> RouteTraining {
+    RouteTraining { share, rule: cfg.nav.waypoint_rule(), planner: cfg.planner.clone() }
 }
 
 /// A navigation environment with the experiment's robot, lidar, episode and reward settings.
@@ -99,21 +125,27 @@ pub fn evaluate(
     let mut all = Vec::with_capacity(cases.len());
     let mut perturbed = Vec::new();
     for (m, world) in worlds.iter().enumerate() {
-        // The cases on a map as it is run together; each case with unseen obstacles has a world
-        // of its own, and all of those run together at the end.
-        let plain: Vec<Scenario> =
-            cases.iter().filter(|c| c.map == m && c.unseen.is_empty()).map(|c| c.scenario).collect();
-        if !plain.is_empty() {
+        // The point-to-point cases on a map as it is run together; each case with unseen
+        // obstacles has a world of its own, and those and the route cases run together at the end.
+        let plain = |c: &&EvalCase| c.map == m && c.unseen.is_empty() && c.route.is_empty();
+        let plain_scenarios: Vec<Scenario> = cases.iter().filter(plain).map(|c| c.scenario).collect();
+        if !plain_scenarios.is_empty() {
             let template = make_env(cfg, world.clone())?;
-            all.extend(rollout_scenarios(&template, &plain, cfg.env.max_steps, false, |obs, n| agent.act(obs, n))?);
+            all.extend(rollout_scenarios(&template, &plain_scenarios, cfg.env.max_steps, false, |obs, n| {
+                agent.act(obs, n)
+            })?);
         }
-        for case in cases.iter().filter(|c| c.map == m && !c.unseen.is_empty()) {
-            let mut env = make_env(cfg, Arc::new(unseen::driven_world(world, &case.unseen)?))?;
+        for case in cases.iter().filter(|c| c.map == m && !plain(c)) {
+            let driven = match case.unseen.is_empty() {
+                true => world.clone(),
+                false => Arc::new(unseen::driven_world(world, &case.unseen)?),
+            };
+            let mut env = make_env(cfg, driven)?;
             env.reset(case.scenario.start, case.scenario.goal);
-            perturbed.push(env);
+            perturbed.push((env, Following::new(cfg.nav.waypoint_rule(), world.clone(), case.route.clone())));
         }
     }
-    all.extend(rollout_envs(perturbed, cfg.env.max_steps, false, |obs, n| agent.act(obs, n))?);
+    all.extend(rollout_following(perturbed, cfg.env.max_steps, false, |obs, n| agent.act(obs, n))?);
     let (success, collision, timeout) = outcome_rates(&all);
     let mean_reward = all.iter().map(|r| r.reward).sum::<f64>() / all.len().max(1) as f64;
     Ok(EvalPoint { step, success, collision, timeout, mean_reward })

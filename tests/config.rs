@@ -64,6 +64,10 @@ fn bad_values_name_file_key_and_range() {
     // A route that switches within the goal tolerance would end its episodes at a waypoint.
     let e = load_text("[scenario]\nroute_share = 0.5\n[nav]\nswitch_radius = 0.2\n");
     assert!(e.contains("nav.switch_radius = 0.2") && e.contains("scenario.route_share = 0"), "{e}");
+    let e = load_text("[train]\neval_route_share = -0.5\n");
+    assert!(e.contains("train.eval_route_share = -0.5"), "{e}");
+    let e = load_text("[train]\neval_route_share = 1\n[nav]\nswitch_radius = 0.2\n");
+    assert!(e.contains("nav.switch_radius = 0.2") && e.contains("train.eval_route_share = 0"), "{e}");
     let e = load_text("[reward]\ngeodesic_margin = -0.1\n");
     assert!(e.contains("reward.geodesic_margin = -0.1"), "{e}");
     let e = load_text("[reward]\ngeodesic_margin_weight = 0.5\n");

@@ -14,7 +14,8 @@ mod common;
 use common::{experiment, fails_with, succeeds};
 
 /// The small experiment on a folder of two maps and three generated forests, picking best.bin
-/// on two generated rooms worlds, with unseen obstacles and random map order.
+/// on two generated rooms worlds (half its cases following PRM routes), with unseen obstacles,
+/// route episodes and random map order.
 fn many_worlds(dir: &Path) -> std::path::PathBuf {
     let maps = dir.join("maps");
     std::fs::create_dir_all(&maps).unwrap();
@@ -26,6 +27,7 @@ fn many_worlds(dir: &Path) -> std::path::PathBuf {
     .unwrap();
     std::fs::write(maps.join("README.md"), "not a map").unwrap();
     let body = common::small_experiment(&["train.eval_interval = 600", "train.eval_scenarios = 8"])
+        .replace("eval_scenarios = 8", "eval_scenarios = 8\neval_route_share = 0.5")
         .replace(
             "train = [\"open.toml\"]",
             "train = [\"maps\"]\n\
@@ -96,6 +98,12 @@ fn many_worlds_with_unseen_obstacles_train_reproducibly_and_resume_bit_for_bit()
     let r = dir.path().join("r");
     run(&cfg_path, &r, false, |c| c.scenario.route_share = 0.0);
     assert_ne!(actor(&a), actor(&r));
+    // The evaluation's route cases changed what was measured, not what was learned.
+    let e = dir.path().join("e");
+    run(&cfg_path, &e, false, |c| c.train.eval_route_share = 0.0);
+    assert_eq!(actor(&a), actor(&e));
+    let eval_log = |d: &Path| std::fs::read_to_string(d.join("eval.csv")).unwrap();
+    assert_ne!(eval_log(&a), eval_log(&e));
     // A resume whose validation worlds changed is refused.
     let e = train(
         {
@@ -123,7 +131,8 @@ fn route_episodes_give_the_policy_the_waypoints_eval_s_follower_gives() {
     use std::sync::Arc;
 
     use prm_ddpg::drive::{DriveLimits, NavConfig, drive_waypoints};
-    use prm_ddpg::env::{EnvConfig, NavEnv, RewardConfig, RouteTraining, ScenarioConfig, VecEnv};
+    use prm_ddpg::env::route::Following;
+    use prm_ddpg::env::{EnvConfig, NavEnv, RewardConfig, RouteTraining, ScenarioConfig, VecEnv, rollout_following};
     use prm_ddpg::planning::PlannerConfig;
     use prm_ddpg::sim::lidar::{Lidar, LidarConfig};
     use prm_ddpg::sim::robot::{DiffDrive, RobotConfig};
@@ -176,11 +185,18 @@ fn route_episodes_give_the_policy_the_waypoints_eval_s_follower_gives() {
             prm_ddpg::rng::stream(0, "t", 0),
         )
         .unwrap();
+        let mut fresh = env.clone();
         let drive = drive_waypoints(&mut env, &world, &route, start, &nav, &limits, steer).unwrap();
         // The follower's trajectory also holds the last pose, which the reset replaced.
         assert_eq!(drive.drive.trajectory.len(), finished[0].length + 1);
         assert_eq!(drive.drive.trajectory[..poses.len()], poses[..], "the route episode drove as eval's follower does");
         assert_eq!(drive.drive.outcome, outcome);
+        // A route case of training's evaluation (`train.eval_route_share`) drives it so too.
+        fresh.reset(start, *route.last().unwrap());
+        let following = Following::new(nav.waypoint_rule(), world.clone(), route.clone());
+        let case = rollout_following(vec![(fresh, following)], 600, true, |o, _| steer(o).map(|a| a.to_vec())).unwrap();
+        assert_eq!(case[0].trajectory, drive.drive.trajectory, "the evaluation case drove as eval's follower does");
+        assert_eq!(case[0].outcome, outcome);
         // Every goal the policy saw is a waypoint of the route, taken up in order.
         let index = |g: &prm_ddpg::sim::geometry::Point| route.iter().position(|w| w == g).unwrap();
         assert!(goals.windows(2).all(|w| index(&w[0]) <= index(&w[1])), "{goals:?} along {route:?}");

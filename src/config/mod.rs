@@ -165,14 +165,20 @@ impl Validate for ExperimentConfig {
             ));
         }
         let step = self.robot.v_max * self.robot.dt;
-        if self.scenario.route_share > 0.0 && self.nav.switch_radius <= self.reward.goal_tolerance + step {
+        let routes = [
+            ("scenario.route_share", self.scenario.route_share),
+            ("train.eval_route_share", self.train.eval_route_share),
+        ];
+        if let Some((key, _)) = routes.iter().find(|(_, share)| *share > 0.0)
+            && self.nav.switch_radius <= self.reward.goal_tolerance + step
+        {
             return Err(FieldError::new(
                 "nav.switch_radius",
                 self.nav.switch_radius,
                 format!(
-                    "must exceed reward.goal_tolerance plus one step at v_max ({} m) with scenario.route_share > 0, so a route \
+                    "must exceed reward.goal_tolerance plus one step at v_max ({} m) with {key} > 0, so a route \
                      moves on before the policy could arrive at a waypoint short of its end; raise nav.switch_radius or \
-                     set scenario.route_share = 0",
+                     set {key} = 0",
                     self.reward.goal_tolerance + step
                 ),
             ));

@@ -30,6 +30,10 @@ pub struct TrainConfig {
     pub eval_interval: u64,
     /// Scenarios of the fixed, seeded evaluation set (spread over the training maps).
     pub eval_scenarios: usize,
+    /// Share of the evaluation set that follows a PRM route on the known map, the follower's
+    /// waypoints handed over as `eval`'s PRM-DDPG does (0 = every case point to point), so
+    /// `best.bin` can be picked on the task route training trains for.
+    pub eval_route_share: Real,
     /// Environment steps between checkpoints (one is always written at the end).
     pub checkpoint_interval: u64,
     /// Store the replay buffer in checkpoints (needed for an exact resume; large).
@@ -58,6 +62,7 @@ impl Default for TrainConfig {
             log_interval: 5_000,
             eval_interval: 25_000,
             eval_scenarios: 100,
+            eval_route_share: 0.0,
             checkpoint_interval: 50_000,
             save_replay: true,
             window: 50,
@@ -84,6 +89,7 @@ impl Validate for TrainConfig {
             }
         }
         validate::count_in_range("train.eval_scenarios", self.eval_scenarios, 1, 100_000)?;
+        validate::in_range("train.eval_route_share", self.eval_route_share, 0.0, 1.0)?;
         validate::count_in_range("train.window", self.window, 1, 1_000_000)?;
         self.escape.validate()?;
         if let Some(s) = self.stop_success_rate {

@@ -5,6 +5,7 @@
 //! module knows nothing about the agent; training uses it for periodic evaluation and the
 //! evaluation commands for their scenario statistics.
 
+use super::route::Following;
 use super::{NavEnv, Outcome, Scenario};
 use crate::error::Result;
 use crate::sim::geometry::{Real, polyline_length};
@@ -51,10 +52,31 @@ where
 /// Runs environments already reset (each on its own world, say) for at most `max_steps` steps,
 /// all stepped together, with actions from `policy`; what [`rollout_scenarios`] does after
 /// cloning its template.
-pub fn rollout_envs<P>(mut envs: Vec<NavEnv>, max_steps: usize, record: bool, mut policy: P) -> Result<Vec<Rollout>>
+pub fn rollout_envs<P>(envs: Vec<NavEnv>, max_steps: usize, record: bool, policy: P) -> Result<Vec<Rollout>>
 where
     P: FnMut(&[f32], usize) -> Result<Vec<f32>>,
 {
+    rollout_following(envs.into_iter().map(|e| (e, None)).collect(), max_steps, record, policy)
+}
+
+/// [`rollout_envs`] where an environment may follow a route: its goal is the waypoint the
+/// follower's rule picks, from the start and again between steps, as in a route episode of
+/// training (`scenario.route_share`); the rollout ends at the route's last waypoint.
+pub fn rollout_following<P>(
+    envs: Vec<(NavEnv, Option<Following>)>,
+    max_steps: usize,
+    record: bool,
+    mut policy: P,
+) -> Result<Vec<Rollout>>
+where
+    P: FnMut(&[f32], usize) -> Result<Vec<f32>>,
+{
+    let (mut envs, mut routes): (Vec<NavEnv>, Vec<Option<Following>>) = envs.into_iter().unzip();
+    for (env, route) in envs.iter_mut().zip(&mut routes) {
+        if let Some(f) = route {
+            aim(env, f);
+        }
+    }
     let Some(d) = envs.first().map(NavEnv::obs_dim) else { return Ok(Vec::new()) };
     let mut out: Vec<Rollout> = envs
         .iter()
@@ -92,12 +114,23 @@ where
             if let (true, Some(outcome)) = (r.terminated, r.outcome) {
                 o.outcome = outcome;
             } else {
+                if let Some(f) = &mut routes[i] {
+                    aim(&mut envs[i], f);
+                }
                 still.push(i);
             }
         }
         active = still;
     }
     Ok(out)
+}
+
+/// Gives `env` the waypoint `route` picks from where the robot is, when it changed.
+fn aim(env: &mut NavEnv, route: &mut Following) {
+    let goal = route.aim(env.robot().radius(), &env.pose().position());
+    if goal != env.goal() {
+        env.set_goal(goal);
+    }
 }
 
 /// Success, collision and timeout fractions of a set of rollouts.

@@ -12,6 +12,8 @@
 //! [`WaypointRule`] is the one place the switching rule lives: the follower of `eval` and the
 //! training episodes both call it, so the policy meets in training the waypoints it is given.
 
+use std::sync::Arc;
+
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -106,6 +108,31 @@ impl RouteTraining {
             plan_once(PlannerKind::Prm, known, r, &self.planner, start, goal, rng)
         })?;
         Ok(planned.plan.path.map(|p| p.points.into_iter().skip(1).collect::<Vec<_>>()).filter(|w| !w.is_empty()))
+    }
+}
+
+/// A route one environment of [`super::rollout_following`] follows: the known map the rule
+/// looks on, the waypoints (the start left out, the goal last) and the one aimed at, so a
+/// fixed evaluation case can be driven the way a route episode of training is.
+#[derive(Debug, Clone)]
+pub struct Following {
+    rule: WaypointRule,
+    known: Arc<World>,
+    waypoints: Vec<Point>,
+    current: usize,
+}
+
+impl Following {
+    /// Follows `waypoints` on `known` by `rule` from the first waypoint; `None` when there is
+    /// no waypoint (a case that runs point to point).
+    pub fn new(rule: WaypointRule, known: Arc<World>, waypoints: Vec<Point>) -> Option<Self> {
+        (!waypoints.is_empty()).then_some(Self { rule, known, waypoints, current: 0 })
+    }
+
+    /// Moves on to the waypoint the rule picks for a robot of `radius` at `pos`, and returns it.
+    pub fn aim(&mut self, radius: Real, pos: &Point) -> Point {
+        self.current = self.rule.select(&self.known, radius, &self.waypoints, self.current, pos, |_, _| ());
+        self.waypoints[self.current]
     }
 }
 

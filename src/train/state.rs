@@ -13,10 +13,11 @@ use super::{
     escape::{Escape, EscapeSlot},
 };
 use crate::config::ExperimentConfig;
-use crate::env::{RouteTraining, VecEnv, VecEnvState};
+use crate::env::{VecEnv, VecEnvState};
 use crate::error::{Error, Result};
 use crate::experiment::{
-    EvalCase, EvalPoint, config_from_bundle, config_to_toml, eval_scenarios, map_fingerprints, write_policy,
+    EvalCase, EvalPoint, config_from_bundle, config_to_toml, eval_scenarios, map_fingerprints, route_training,
+    write_policy,
 };
 use crate::io::{Bundle, DirLock, remove_stale_temp_files, write_atomic};
 use crate::rl::noise::{ActionNoise, NoiseState};
@@ -362,12 +363,7 @@ impl Trainer {
             None => envs,
         };
         if cfg.scenario.route_share > 0.0 {
-            let routes = RouteTraining {
-                share: cfg.scenario.route_share,
-                rule: cfg.nav.waypoint_rule(),
-                planner: cfg.planner.clone(),
-            };
-            return envs.with_routes(routes);
+            return envs.with_routes(route_training(cfg, cfg.scenario.route_share));
         }
         Ok(envs)
     }
