@@ -5,11 +5,10 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{ExperimentConfig, GenerateSpec, resolve_relative};
-use rand::Rng;
-
 use crate::env::route::{Following, RouteTraining};
 use crate::env::{NavEnv, Scenario, outcome_rates, rollout_following, rollout_scenarios, unseen};
 use crate::error::{Error, Result};
@@ -129,18 +128,18 @@ pub fn evaluate(
         // obstacles has a world of its own, and those and the route cases run together at the end.
         let plain = |c: &&EvalCase| c.map == m && c.unseen.is_empty() && c.route.is_empty();
         let plain_scenarios: Vec<Scenario> = cases.iter().filter(plain).map(|c| c.scenario).collect();
+        let template = make_env(cfg, world.clone())?;
         if !plain_scenarios.is_empty() {
-            let template = make_env(cfg, world.clone())?;
             all.extend(rollout_scenarios(&template, &plain_scenarios, cfg.env.max_steps, false, |obs, n| {
                 agent.act(obs, n)
             })?);
         }
         for case in cases.iter().filter(|c| c.map == m && !plain(c)) {
-            let driven = match case.unseen.is_empty() {
-                true => world.clone(),
-                false => Arc::new(unseen::driven_world(world, &case.unseen)?),
+            // A route case on the map as it is shares the map's environment (and its grid).
+            let mut env = match case.unseen.is_empty() {
+                true => template.clone(),
+                false => make_env(cfg, Arc::new(unseen::driven_world(world, &case.unseen)?))?,
             };
-            let mut env = make_env(cfg, driven)?;
             env.reset(case.scenario.start, case.scenario.goal);
             perturbed.push((env, Following::new(cfg.nav.waypoint_rule(), world.clone(), case.route.clone())));
         }
