@@ -128,17 +128,18 @@ pub fn evaluate(
         // obstacles has a world of its own, and those and the route cases run together at the end.
         let plain = |c: &&EvalCase| c.map == m && c.unseen.is_empty() && c.route.is_empty();
         let plain_scenarios: Vec<Scenario> = cases.iter().filter(plain).map(|c| c.scenario).collect();
-        let template = make_env(cfg, world.clone())?;
-        if !plain_scenarios.is_empty() {
-            all.extend(rollout_scenarios(&template, &plain_scenarios, cfg.env.max_steps, false, |obs, n| {
-                agent.act(obs, n)
-            })?);
+        // The map's environment (and its grid), made only when a case drives the map as it is.
+        let template = match cases.iter().any(|c| c.map == m && c.unseen.is_empty()) {
+            true => Some(make_env(cfg, world.clone())?),
+            false => None,
+        };
+        if let (Some(t), false) = (&template, plain_scenarios.is_empty()) {
+            all.extend(rollout_scenarios(t, &plain_scenarios, cfg.env.max_steps, false, |obs, n| agent.act(obs, n))?);
         }
         for case in cases.iter().filter(|c| c.map == m && !plain(c)) {
-            // A route case on the map as it is shares the map's environment (and its grid).
-            let mut env = match case.unseen.is_empty() {
-                true => template.clone(),
-                false => make_env(cfg, Arc::new(unseen::driven_world(world, &case.unseen)?))?,
+            let mut env = match (&template, case.unseen.is_empty()) {
+                (Some(t), true) => t.clone(),
+                _ => make_env(cfg, Arc::new(unseen::driven_world(world, &case.unseen)?))?,
             };
             env.reset(case.scenario.start, case.scenario.goal);
             perturbed.push((env, Following::new(cfg.nav.waypoint_rule(), world.clone(), case.route.clone())));
