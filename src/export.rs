@@ -110,7 +110,7 @@ pub fn policy_card(cfg: &ExperimentConfig, format: Format) -> PolicyCard {
                  Linear weights [out, in]"
             }
         },
-        obs_dim: crate::env::obs_dim(beams),
+        obs_dim: crate::env::obs_dim(beams, cfg.env.scan_stack),
         action_dim: crate::sim::robot::ACTION_DIM,
         beam_angles_rad: lidar.angles().to_vec(),
         rays_per_beam: cfg.lidar.rays_per_beam,
@@ -121,18 +121,36 @@ pub fn policy_card(cfg: &ExperimentConfig, format: Format) -> PolicyCard {
         w_max: cfg.robot.w_max,
         control_period_s: cfg.robot.dt,
         robot_radius_m: cfg.robot.radius,
-        observation: vec![
-            format!("[0, {beams}): lidar range r of each beam (clamped to [min, max] range) as 2 r / max_range - 1"),
-            format!("[{beams}]: goal distance d as 2 min(d / distance_scale, 1) - 1"),
-            format!("[{}]: goal bearing relative to the heading, wrapped to [-pi, pi], / pi", beams + 1),
-            format!("[{}]: the previous command's speed v as 2 v / v_max - 1", beams + 2),
-            format!("[{}]: the previous command's turn rate w as w / w_max", beams + 3),
-        ],
+        observation: observation_entries(beams, cfg.env.scan_stack, cfg.env.scan_stack_every),
         action: vec![
             "[0]: a1 in [-1, 1]: forward speed v = (a1 + 1) / 2 * v_max".to_string(),
             "[1]: a2 in [-1, 1]: turn rate w = a2 * w_max (positive: left, counter-clockwise)".to_string(),
         ],
     }
+}
+
+/// The policy card's observation, entry by entry: the stacked scans (`env.scan_stack`), then
+/// the goal and the previous command.
+fn observation_entries(beams: usize, stack: usize, every: usize) -> Vec<String> {
+    let stack = stack.max(1);
+    let mut entries =
+        vec![format!("[0, {beams}): lidar range r of each beam (clamped to [min, max] range) as 2 r / max_range - 1")];
+    for k in 1..stack {
+        entries.push(format!(
+            "[{}, {}): the same for the scan {} control periods earlier (at an episode's start, the first scan)",
+            k * beams,
+            (k + 1) * beams,
+            k * every
+        ));
+    }
+    let n = beams * stack;
+    entries.extend([
+        format!("[{n}]: goal distance d as 2 min(d / distance_scale, 1) - 1"),
+        format!("[{}]: goal bearing relative to the heading, wrapped to [-pi, pi], / pi", n + 1),
+        format!("[{}]: the previous command's speed v as 2 v / v_max - 1", n + 2),
+        format!("[{}]: the previous command's turn rate w as w / w_max", n + 3),
+    ]);
+    entries
 }
 
 /// ONNX TensorProto of float data.

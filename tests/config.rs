@@ -68,6 +68,10 @@ fn bad_values_name_file_key_and_range() {
     assert!(e.contains("train.eval_route_share = -0.5"), "{e}");
     let e = load_text("[train]\neval_route_share = 1\n[nav]\nswitch_radius = 0.2\n");
     assert!(e.contains("nav.switch_radius = 0.2") && e.contains("train.eval_route_share = 0"), "{e}");
+    let e = load_text("[env]\nscan_stack = 0\n");
+    assert!(e.contains("env.scan_stack = 0") && e.contains("at least 1"), "{e}");
+    let e = load_text("[env]\nscan_stack_every = 51\n");
+    assert!(e.contains("env.scan_stack_every = 51") && e.contains("at most 50"), "{e}");
     let e = load_text("[reward]\ngeodesic_margin = -0.1\n");
     assert!(e.contains("reward.geodesic_margin = -0.1"), "{e}");
     let e = load_text("[reward]\ngeodesic_margin_weight = 0.5\n");

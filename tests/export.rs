@@ -19,7 +19,7 @@ const N: usize = 300;
 fn reference(policy: &Path) -> (usize, Vec<f32>, Vec<f32>) {
     let file = prm_ddpg::experiment::resolve_policy(policy).unwrap();
     let (agent, cfg) = load_policy(&file).unwrap();
-    let d = prm_ddpg::env::obs_dim(cfg.lidar.beams);
+    let d = prm_ddpg::env::obs_dim(cfg.lidar.beams, cfg.env.scan_stack);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let obs: Vec<f32> = (0..N * d).map(|_| rng.random_range(-1.0f32..=1.0)).collect();
     let actions = agent.act(&obs, N).unwrap();

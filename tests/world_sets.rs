@@ -15,7 +15,8 @@ use common::{experiment, fails_with, succeeds};
 
 /// The small experiment on a folder of two maps and three generated forests, picking best.bin
 /// on two generated rooms worlds (half its cases following PRM routes), with unseen obstacles,
-/// route episodes and random map order.
+/// route episodes, random map order and two stacked scans (so a resume must restore the
+/// earlier scans).
 fn many_worlds(dir: &Path) -> std::path::PathBuf {
     let maps = dir.join("maps");
     std::fs::create_dir_all(&maps).unwrap();
@@ -34,7 +35,7 @@ fn many_worlds(dir: &Path) -> std::path::PathBuf {
              generate = [{ kind = \"forest\", seeds = [0, 3], width = 10.0, height = 10.0 }]\n\
              validation_generate = [{ kind = \"rooms\", seeds = [100, 102], width = 12.0, height = 10.0 }]",
         )
-        .replace("[env]", "unseen = 2\nunseen_share = 0.8\nmap_order = \"random\"\nroute_share = 0.5\n[env]");
+        .replace("[env]", "unseen = 2\nunseen_share = 0.8\nmap_order = \"random\"\nroute_share = 0.5\n[env]\nscan_stack = 2\nscan_stack_every = 3");
     experiment(dir, &body)
 }
 

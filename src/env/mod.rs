@@ -3,7 +3,8 @@
 //!
 //! An episode drives the robot from a start pose toward a goal point (later a PRM waypoint).
 //! Observation, in this order, each scaled to about [-1, 1]:
-//! the lidar ranges `2 r / r_max - 1` (as MathWorks' example does), the distance to the goal
+//! the lidar ranges `2 r / r_max - 1` (as MathWorks' example does; with `env.scan_stack` = k,
+//! the newest scan and then k - 1 earlier ones, `env.scan_stack_every` steps apart), the distance to the goal
 //! `2 min(d / distance_scale, 1) - 1`, the angle to the goal relative to the heading `/ pi`,
 //! and the previous command `2 v / v_max - 1` and `w / w_max`.
 //! Action: the actor's tanh output `a` in [-1, 1]^2, mapped to `v = (a1 + 1) / 2 * v_max` and
@@ -45,17 +46,33 @@ pub struct EnvConfig {
     pub max_steps: usize,
     /// Goal distances at or beyond this read as the largest observation value, m.
     pub distance_scale: f64,
+    /// Lidar scans the observation holds, newest first (default 1, the paper's): earlier
+    /// scans give a memoryless policy how obstacles move relative to it and a short memory of
+    /// what fell between beams. Range 1 to 16.
+    pub scan_stack: usize,
+    /// Control steps between two stacked scans (default 1). Range 1 to 50.
+    pub scan_stack_every: usize,
 }
 
 impl Default for EnvConfig {
     fn default() -> Self {
-        Self { max_steps: 600, distance_scale: 10.0 }
+        Self { max_steps: 600, distance_scale: 10.0, scan_stack: 1, scan_stack_every: 1 }
+    }
+}
+
+impl EnvConfig {
+    /// Earlier scans an environment keeps to stack them: the oldest stacked one is this many
+    /// steps back.
+    pub fn scan_history(&self) -> usize {
+        (self.scan_stack.max(1) - 1) * self.scan_stack_every.max(1)
     }
 }
 
 impl Validate for EnvConfig {
     fn validate(&self) -> Result<(), FieldError> {
         validate::count_in_range("env.max_steps", self.max_steps, 1, 10_000_000)?;
-        validate::in_range("env.distance_scale", self.distance_scale, 1e-3, 1e6)
+        validate::in_range("env.distance_scale", self.distance_scale, 1e-3, 1e6)?;
+        validate::count_in_range("env.scan_stack", self.scan_stack, 1, 16)?;
+        validate::count_in_range("env.scan_stack_every", self.scan_stack_every, 1, 50)
     }
 }

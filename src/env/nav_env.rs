@@ -1,5 +1,6 @@
 //! One navigation environment: a robot, its lidar, a world and a goal.
 
+use std::collections::VecDeque;
 use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
@@ -13,10 +14,10 @@ use crate::sim::outcome::Outcome;
 use crate::sim::robot::{DiffDrive, Pose, wrap_angle};
 use crate::sim::world::World;
 
-/// Observation length for a lidar of `beams` beams: ranges, goal distance, goal angle,
-/// previous v and w.
-pub fn obs_dim(beams: usize) -> usize {
-    beams + 4
+/// Observation length for a lidar of `beams` beams whose last `scan_stack` scans are observed
+/// (`env.scan_stack`): ranges, goal distance, goal angle, previous v and w.
+pub fn obs_dim(beams: usize, scan_stack: usize) -> usize {
+    beams * scan_stack.max(1) + 4
 }
 
 /// The result of one step.
@@ -47,6 +48,10 @@ pub struct NavState {
     pub scan: Vec<Real>,
     /// Lidar noise stream.
     pub noise_rng: StreamRng,
+    /// Earlier scans, the one of the previous step first, as many as `env.scan_stack` needs
+    /// (none by default; states saved before stacking had none).
+    #[serde(default)]
+    pub past_scans: VecDeque<Vec<Real>>,
 }
 
 /// One environment.
@@ -83,6 +88,7 @@ impl NavEnv {
             steps: 0,
             scan,
             noise_rng,
+            past_scans: VecDeque::new(),
         };
         let grid = Self::grid_for(&world, &robot, &reward)?;
         Ok(Self { world, robot, lidar, env, reward, state, grid, field: None })
@@ -126,6 +132,24 @@ impl NavEnv {
         self.state.steps = 0;
         self.update_field();
         self.rescan();
+        // Before the first step the robot has stood where it starts: every stacked scan is
+        // this one (as frame stacks start).
+        let history = self.env.scan_history();
+        self.state.past_scans.clear();
+        self.state.past_scans.extend(std::iter::repeat_n(self.state.scan.clone(), history));
+    }
+
+    /// Keeps the scan about to be replaced among the earlier ones `env.scan_stack` observes,
+    /// reusing the oldest one's buffer.
+    fn remember_scan(&mut self) {
+        let past = &mut self.state.past_scans;
+        if self.env.scan_history() == 0 {
+            return;
+        }
+        let mut oldest =
+            if past.len() >= self.env.scan_history() { past.pop_back().unwrap_or_default() } else { Vec::new() };
+        oldest.clone_from(&self.state.scan);
+        past.push_front(oldest);
     }
 
     /// Switches to a new goal without touching pose, command or step count (waypoints).
@@ -169,7 +193,7 @@ impl NavEnv {
 
     /// Observation length.
     pub fn obs_dim(&self) -> usize {
-        obs_dim(self.lidar.beams())
+        obs_dim(self.lidar.beams(), self.env.scan_stack)
     }
 
     /// Current pose.
@@ -229,10 +253,21 @@ impl NavEnv {
     /// Writes the observation (see the module docs for the layout) into `out`.
     pub fn observe(&self, out: &mut [f32]) {
         let r_max = self.lidar.config.max_range;
-        let n = self.state.scan.len();
-        for (o, r) in out[..n].iter_mut().zip(&self.state.scan) {
-            *o = (2.0 * r / r_max - 1.0) as f32;
+        let beams = self.state.scan.len();
+        let every = self.env.scan_stack_every.max(1);
+        let stacked = self.env.scan_stack.max(1);
+        for k in 0..stacked {
+            // A state restored from before stacking has no earlier scans: it sees the current
+            // one again, as at a reset.
+            let scan = match k {
+                0 => &self.state.scan,
+                _ => self.state.past_scans.get(k * every - 1).unwrap_or(&self.state.scan),
+            };
+            for (o, r) in out[k * beams..(k + 1) * beams].iter_mut().zip(scan) {
+                *o = (2.0 * r / r_max - 1.0) as f32;
+            }
         }
+        let n = beams * stacked;
         let to_goal = self.state.goal - self.state.pose.position();
         let d = to_goal.norm();
         let angle = if d > 0.0 { wrap_angle(to_goal.y.atan2(to_goal.x) - self.state.pose.theta) } else { 0.0 };
@@ -258,6 +293,7 @@ impl NavEnv {
         self.state.pose = to;
         self.state.prev_cmd = (v, w);
         self.state.steps += 1;
+        self.remember_scan();
         self.rescan();
         let (before, after) = self.progress_between(&from.position(), &to.position());
         let reached = !collided && self.goal_distance() <= self.reward.goal_tolerance;
@@ -350,6 +386,47 @@ mod tests {
         assert_eq!(e.action_to_command([1.0, -1.0]), (0.3, -1.0));
         assert_eq!(e.action_to_command([-1.0, 0.0]), (0.0, 0.0));
         assert_eq!(e.action_to_command([5.0, f32::NAN]), (0.3, 0.0));
+    }
+
+    #[test]
+    fn stacked_scans_are_the_earlier_scans_newest_first() {
+        let wall = Obstacle::Rect { min: [6.0, 0.0], max: [7.0, 10.0] };
+        let world = Arc::new(World::new("wall", 10.0, 10.0, vec![wall]).unwrap());
+        let cfg = EnvConfig { max_steps: 50, scan_stack: 3, scan_stack_every: 2, ..EnvConfig::default() };
+        let (robot, lidar) = (DiffDrive::new(RobotConfig::default()), Lidar::new(LidarConfig::default()));
+        let mut e =
+            NavEnv::new(world, robot, lidar, cfg, RewardConfig::default(), crate::rng::stream(0, "t", 0)).unwrap();
+        assert_eq!(e.obs_dim(), 3 * 7 + 4);
+        e.reset(Pose::new(4.0, 5.0, 0.0), Point::new(4.0, 8.0));
+        let mut obs = vec![0.0f32; e.obs_dim()];
+        e.observe(&mut obs);
+        // At the start every stacked scan is the first one.
+        assert_eq!(obs[..7], obs[7..14]);
+        assert_eq!(obs[..7], obs[14..21]);
+        let mut scans = vec![obs[..7].to_vec()];
+        // Drive at the wall 1.8 m ahead: the front beam shortens every step.
+        for _ in 0..6 {
+            e.step([1.0, 0.0]);
+            e.observe(&mut obs);
+            scans.push(obs[..7].to_vec());
+        }
+        let now = scans.len() - 1;
+        assert_eq!(obs[7..14], scans[now - 2][..], "second block: the scan 2 steps back");
+        assert_eq!(obs[14..21], scans[now - 4][..], "third block: the scan 4 steps back");
+        assert_ne!(scans[now], scans[now - 2], "the front beam moved");
+        // Goal and command after the scans: 0.3 m/s reads 1.
+        assert_eq!(obs[23], 1.0);
+        // A reset forgets the drive: every block is the new first scan again.
+        e.reset(Pose::new(2.0, 5.0, 0.0), Point::new(2.0, 8.0));
+        e.observe(&mut obs);
+        assert_eq!(obs[..7], obs[14..21]);
+        assert_ne!(obs[..7], scans[now][..]);
+        // A state saved before stacking existed (no earlier scans) observes its scan again.
+        let mut old = e.state().clone();
+        old.past_scans.clear();
+        e.restore(old);
+        e.observe(&mut obs);
+        assert_eq!(obs[..7], obs[7..14]);
     }
 
     #[test]
