@@ -68,6 +68,12 @@ fn bad_values_name_file_key_and_range() {
     assert!(e.contains("train.eval_route_share = -0.5"), "{e}");
     let e = load_text("[train]\neval_route_share = 1\n[nav]\nswitch_radius = 0.2\n");
     assert!(e.contains("nav.switch_radius = 0.2") && e.contains("train.eval_route_share = 0"), "{e}");
+    let e = load_text("[train]\nn_envs = 4\n[train.shield]\nenvs = 5\n");
+    assert!(e.contains("train.shield.envs = 5") && e.contains("train.n_envs (4)"), "{e}");
+    let e = load_text("[train.shield]\npenalty = -1\n");
+    assert!(e.contains("train.shield.penalty = -1"), "{e}");
+    let e = load_text("[agent]\nalgorithm = \"dqn\"\n[train.shield]\nenvs = 2\n");
+    assert!(e.contains("train.shield.envs = 2") && e.contains("dqn"), "{e}");
     let e = load_text("[env]\nscan_stack = 0\n");
     assert!(e.contains("env.scan_stack = 0") && e.contains("at least 1"), "{e}");
     let e = load_text("[env]\nscan_stack_every = 51\n");

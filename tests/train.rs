@@ -89,6 +89,45 @@ fn resume_continues_bit_for_bit_and_runs_reproduce() {
     assert_ne!(actor(&pa), actor(&parts(&e)));
 }
 
+/// Episodes of a run's `episodes.csv` that ended in a collision.
+fn collisions(dir: &Path) -> usize {
+    let text = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
+    text.lines().skip(1).filter(|l| l.split(',').nth(5) == Some("collision")).count()
+}
+
+#[test]
+fn a_shielded_run_collides_less_learns_from_its_proposals_and_resumes_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    // Three 10 m forests, every environment behind the filter from the first (random) step,
+    // 2,400 steps.
+    let body = small().replace("max_steps = 1200", "max_steps = 2400").replace(
+        "train = [\"open.toml\"]",
+        "train = [\"open.toml\"]\ngenerate = [{ kind = \"forest\", seeds = [0, 3], width = 10.0, height = 10.0 }]",
+    ) + "[train.shield]\nenvs = 4\n";
+    let cfg = experiment(dir.path(), &body);
+    let (a, b, u) = (dir.path().join("a"), dir.path().join("b"), dir.path().join("u"));
+    run(&cfg, &a, false, |_| {}).unwrap();
+    run(&cfg, &b, false, |c| c.train.max_steps = 600).unwrap();
+    run(&cfg, &b, true, |_| {}).unwrap();
+    for ((name, x), (_, y)) in parts(&a).iter().zip(&parts(&b)) {
+        assert!(x == y, "part {name} differs between the straight run and the resumed one");
+    }
+    assert_eq!(
+        std::fs::read_to_string(a.join("episodes.csv")).unwrap(),
+        std::fs::read_to_string(b.join("episodes.csv")).unwrap()
+    );
+    run(&cfg, &u, false, |c| c.train.shield.envs = 0).unwrap();
+    let (shielded, unshielded) = (collisions(&a), collisions(&u));
+    assert!(unshielded >= 8, "the unshielded run collided only {unshielded} times: the test shows nothing");
+    assert!(shielded * 4 <= unshielded, "shielded {shielded} collisions against {unshielded} without");
+    // The penalty is part of what is learned: without it the same proposals train other
+    // weights.
+    let p = dir.path().join("p");
+    run(&cfg, &p, false, |c| c.train.shield.penalty = 0.0).unwrap();
+    let actor = |d: &Path| parts(d).into_iter().find(|x| x.0 == "agent.actor").unwrap().1;
+    assert_ne!(actor(&a), actor(&p));
+}
+
 #[test]
 fn misuse_is_refused_without_touching_the_checkpoint() {
     let dir = tempfile::tempdir().unwrap();

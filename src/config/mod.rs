@@ -31,7 +31,7 @@ mod train;
 pub use map::{GenerateSpec, MAX_GENERATED_WORLDS, MapSection};
 pub use overrides::{Override, apply_overrides};
 pub use renamed::{RENAMED_KEYS, get as value_at};
-pub use train::{EscapeConfig, TrainConfig};
+pub use train::{EscapeConfig, TrainConfig, TrainShieldConfig};
 
 /// Resolves a path written inside a file relative to that file's directory.
 ///
@@ -199,6 +199,14 @@ impl Validate for ExperimentConfig {
                  train.escape.window = 0 with agent.algorithm = \"dqn\" (epsilon-greedy explores instead)",
             ));
         }
+        if self.agent.algorithm == crate::rl::Algorithm::Dqn && self.train.shield.envs > 0 {
+            return Err(FieldError::new(
+                "train.shield.envs",
+                self.train.shield.envs,
+                "the training shield replaces continuous commands, which a DQN's action table does not have: set \
+                 train.shield.envs = 0 with agent.algorithm = \"dqn\"",
+            ));
+        }
         let obs_dim = self.obs_dim();
         let replay_bytes = replay_bytes(self.agent.buffer_capacity, obs_dim, ACTION_DIM).unwrap_or(u64::MAX);
         if replay_bytes > MAX_REPLAY_BYTES {
@@ -206,8 +214,9 @@ impl Validate for ExperimentConfig {
                 "agent.buffer_capacity",
                 self.agent.buffer_capacity,
                 format!(
-                    "with {} lidar beams the replay buffer would take {:.1} GiB, more than the {} GiB allowed: lower agent.buffer_capacity or lidar.beams",
+                    "with {} lidar beams and {} stacked scans the replay buffer would take {:.1} GiB, more than the {} GiB allowed: lower agent.buffer_capacity, lidar.beams or env.scan_stack",
                     self.lidar.beams,
+                    self.env.scan_stack,
                     replay_bytes as f64 / (1u64 << 30) as f64,
                     MAX_REPLAY_BYTES >> 30
                 ),

@@ -1,4 +1,4 @@
-//! `[train]` and `[train.escape]`: the training loop's sections.
+//! `[train]`, `[train.escape]` and `[train.shield]`: the training loop's sections.
 //!
 //! They live here, not beside the loop in [`crate::train`], because the loop sits above this
 //! module (it reads the whole experiment) while every other section sits below it; a section
@@ -46,6 +46,8 @@ pub struct TrainConfig {
     pub stop_success_rate: Option<f64>,
     /// Escape exploration for robots that stay in place (`[train.escape]`, off by default).
     pub escape: EscapeConfig,
+    /// A safety filter on the commands of some environments (`[train.shield]`, off by default).
+    pub shield: TrainShieldConfig,
     /// Also write TensorBoard event files into the run directory (default true): the scalars
     /// of `train.csv`, `eval.csv` and `episodes.csv`. The CSVs stay what a resume reads.
     pub tensorboard: bool,
@@ -69,6 +71,7 @@ impl Default for TrainConfig {
             stop_mean_reward: None,
             stop_success_rate: None,
             escape: EscapeConfig::default(),
+            shield: TrainShieldConfig::default(),
             tensorboard: true,
         }
     }
@@ -92,6 +95,14 @@ impl Validate for TrainConfig {
         validate::in_range("train.eval_route_share", self.eval_route_share, 0.0, 1.0)?;
         validate::count_in_range("train.window", self.window, 1, 1_000_000)?;
         self.escape.validate()?;
+        self.shield.validate()?;
+        if self.shield.envs > self.n_envs {
+            return Err(FieldError::new(
+                "train.shield.envs",
+                self.shield.envs,
+                format!("must be at most train.n_envs ({}): it counts environments", self.n_envs),
+            ));
+        }
         if let Some(s) = self.stop_success_rate {
             validate::in_range("train.stop_success_rate", s, 0.0, 1.0)?;
         }
@@ -127,5 +138,46 @@ impl Validate for EscapeConfig {
         validate::count_in_range("train.escape.window", self.window, 0, 1_000_000)?;
         validate::in_range("train.escape.distance", self.distance, 1e-6, 1e3)?;
         validate::count_in_range("train.escape.steps", self.steps, 1, 1_000_000)
+    }
+}
+
+/// `[train.shield]`: training behind a safety filter ([`crate::train`]'s shield).
+///
+/// In the first `envs` environments every command (noise and warm-up included) is checked the
+/// way `prm-ddpg-shield` checks it, against the hits of the scan the policy reads: held for
+/// `horizon_s`, may the disc come within `inflation` of one? If so the nearest command that
+/// keeps clear is driven instead, and the transition is stored with the command the policy
+/// proposed and the reward less `penalty`: the filter is part of those environments, and
+/// proposing what it vetoes costs. The policy learns near obstacles without ending its
+/// episodes on them, and learns which commands the filter would refuse.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainShieldConfig {
+    /// Environments, the first of `train.n_envs`, whose commands pass the filter (default 0:
+    /// off).
+    pub envs: usize,
+    /// How long a command is held when checked, seconds (default 1, as `shield.horizon_s`).
+    /// Range 0.2 to 10.
+    pub horizon_s: Real,
+    /// How close to a lidar hit the disc may come, metres (default 0.05, as
+    /// `shield.inflation`). Range 0 to 1.
+    pub inflation: Real,
+    /// Subtracted from the reward of a step whose command was vetoed (default 1; the paper's
+    /// terms reach at most 0.315 a step). Range 0 to 1,000.
+    pub penalty: Real,
+}
+
+impl Default for TrainShieldConfig {
+    fn default() -> Self {
+        Self { envs: 0, horizon_s: 1.0, inflation: 0.05, penalty: 1.0 }
+    }
+}
+
+impl Validate for TrainShieldConfig {
+    fn validate(&self) -> Result<(), FieldError> {
+        validate::count_in_range("train.shield.envs", self.envs, 0, 4096)?;
+        validate::in_range("train.shield.horizon_s", self.horizon_s, 0.2, 10.0)?;
+        validate::in_range("train.shield.inflation", self.inflation, 0.0, 1.0)?;
+        validate::in_range("train.shield.penalty", self.penalty, 0.0, 1000.0)
     }
 }

@@ -527,9 +527,7 @@ impl Dwa {
         }
         let pose = sensed.pose;
         let here = pose.position();
-        self.remember(&pose, sensed.ranges, sensed.time_s);
-        let reach = self.reach();
-        self.gather(&here, reach, sensed.known);
+        self.sense(sensed);
         self.gather_wide(&here, sensed.target);
         let target = match &mut self.route {
             Some(route) => {
@@ -549,6 +547,21 @@ impl Dwa {
         };
         self.last_mode = Some(decision.mode);
         Ok(decision)
+    }
+
+    /// Remembers `sensed`'s scan and gathers the points near the robot that
+    /// [`Dwa::admissible`] checks, without choosing a command: what a safety filter that only
+    /// vetoes needs (training's, [`crate::train`]). `sensed.ranges` must match [`Dwa::lidar`].
+    pub fn sense(&mut self, sensed: &Sensed) {
+        self.remember(&sensed.pose, sensed.ranges, sensed.time_s);
+        let reach = self.reach();
+        self.gather(&sensed.pose.position(), reach, sensed.known);
+    }
+
+    /// Forgets every remembered hit, so the next [`Dwa::sense`] or [`Dwa::step`] sees only
+    /// its own scan.
+    pub fn forget(&mut self) {
+        self.memory.clear();
     }
 
     /// Whether the command `(v, w)`, held for `horizon_s` from `pose`, keeps the disc at least

@@ -19,12 +19,13 @@
 //! The module's files follow the loop's seams: this file holds [`train`] and the loop itself,
 //! read top to bottom; `state` the trainer's state, a fresh start and a resume; `logs` the CSV
 //! logs; `faults` the test-only fault injection, kept out of the loop's reading path; `escape`
-//! the escape exploration; `grid` the loop of the grid path-planning task (`task = "grid"`).
+//! the escape exploration; `shield` the safety filter of `[train.shield]`; `grid` the loop of the grid path-planning task (`task = "grid"`).
 
 pub mod escape;
 mod faults;
 mod grid;
 mod logs;
+pub mod shield;
 mod state;
 
 use std::path::{Path, PathBuf};
@@ -175,6 +176,9 @@ impl Trainer {
         let mut dqn_batch = DqnBatch::default();
         // The DQN's action index per environment, as the replay buffer stores it.
         let mut choices = vec![0.0f32; n];
+        // What the environments drive when the training shield replaces a proposal.
+        let mut executed = vec![0.0f32; n * ACTION_DIM];
+        let mut vetoed = vec![false; n];
         let mut interval = std::mem::take(&mut self.state.interval);
         let mut last_log = (Instant::now(), self.state.steps);
         let reason = loop {
@@ -226,7 +230,13 @@ impl Trainer {
                     }
                 }
             }
-            self.envs.step(&actions, &mut results, &mut finished)?;
+            let driven = if self.shield.enabled() {
+                self.shield.filter(self.envs.envs(), &actions, &mut executed, &mut vetoed);
+                &executed
+            } else {
+                &actions
+            };
+            self.envs.step(driven, &mut results, &mut finished)?;
             if self.escape.enabled() {
                 for (i, env) in self.envs.envs().iter().enumerate() {
                     let new_episode = finished.iter().any(|f| f.env == i);
@@ -244,7 +254,8 @@ impl Trainer {
                 self.replay.push(&Transition {
                     obs: &obs[i * d..(i + 1) * d],
                     action,
-                    reward: r.reward as f32,
+                    // The proposal is what is learned from; a vetoed one costs the penalty.
+                    reward: (r.reward - if vetoed[i] { self.shield.penalty() } else { 0.0 }) as f32,
                     next_obs: &next[i * d..(i + 1) * d],
                     terminated: r.terminated,
                     truncated: r.truncated,

@@ -11,6 +11,7 @@ use super::logs::{Interval, truncate_logs};
 use super::{
     StopReason,
     escape::{Escape, EscapeSlot},
+    shield::TrainShield,
 };
 use crate::config::ExperimentConfig;
 use crate::env::{VecEnv, VecEnvState};
@@ -249,6 +250,8 @@ pub(super) struct Trainer {
     pub(super) priorities: Option<Priorities>,
     pub(super) noise: ActionNoise,
     pub(super) escape: Escape,
+    /// The safety filter of `[train.shield]` (no environment when off).
+    pub(super) shield: TrainShield,
     pub(super) envs: VecEnv,
     pub(super) state: TrainState,
     pub(super) eval_set: Vec<EvalCase>,
@@ -328,7 +331,10 @@ impl Trainer {
         lock: DirLock,
     ) -> Self {
         let Parts { agent, replay, priorities, noise, escape, envs, state, eval_set } = parts;
+        let robot = DiffDrive::new(cfg.robot.clone());
+        let shield = TrainShield::new(&cfg.train.shield, &cfg.dwa, &robot, &cfg.lidar);
         Self {
+            shield,
             cfg,
             val_worlds,
             agent,
