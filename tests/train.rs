@@ -212,13 +212,20 @@ eval_scenarios = 50
 fn shipped_policies_load_and_drive() {
     // Every policy under checkpoints/ must stay loadable by this build and keep driving.
     for file in ["ddpg-fe/policy.bin", "ddpg-fe/best.bin", "ddpg-fe-geodesic/best.bin"] {
-        shipped_policy_drives(&Path::new("checkpoints").join(file));
+        shipped_policy_drives(&Path::new("checkpoints").join(file), 7);
     }
+    // The generalists sense all round; the shielded one was trained behind the filter and
+    // drives here without it.
+    for file in ["generalist/best.bin", "generalist-shielded/best.bin"] {
+        shipped_policy_drives(&Path::new("checkpoints").join(file), 36);
+    }
+    let (_, cfg) = prm_ddpg::experiment::load_policy(Path::new("checkpoints/generalist-shielded/best.bin")).unwrap();
+    assert_eq!(cfg.train.shield.envs, 4);
 }
 
-fn shipped_policy_drives(path: &Path) {
+fn shipped_policy_drives(path: &Path, beams: usize) {
     let (agent, cfg) = prm_ddpg::experiment::load_policy(path).unwrap();
-    assert_eq!(cfg.lidar.beams, 7);
+    assert_eq!(cfg.lidar.beams, beams);
     let world = Arc::new(prm_ddpg::sim::maps::load_map(Path::new("fe")).unwrap().world);
     let mut rng = prm_ddpg::rng::stream(99, "shipped-policy-test", 0);
     let scenarios = cfg.scenario.sample_many(&world, cfg.robot.radius, 40, &mut rng).unwrap();
@@ -227,10 +234,11 @@ fn shipped_policy_drives(path: &Path) {
     })
     .unwrap();
     let (success, collision, _) = outcome_rates(&rollouts);
-    // score_policy measured 86.5% (ddpg-fe/policy.bin), 89% (ddpg-fe/best.bin) and 91%
-    // (ddpg-fe-geodesic, 60 s episodes) success with at most 4% collisions on 200 scenarios of
-    // this kind (README, seed 2024); these 40, from another stream, leave room for sampling
-    // noise but not for a broken policy.
+    // score_policy measured 86.5% (ddpg-fe/policy.bin), 89% (ddpg-fe/best.bin), 91%
+    // (ddpg-fe-geodesic, 60 s episodes), 91.5% (generalist) and 81.5% (generalist-shielded)
+    // success with at most 4% collisions on 200 FE scenarios (seed 2024, docs/generalist.md);
+    // these 40, from another stream and each policy's own training draw, leave room for
+    // sampling noise but not for a broken policy.
     assert!(success >= 0.7 && collision <= 0.1, "{}: success {success}, collision {collision}", path.display());
 }
 
