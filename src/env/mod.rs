@@ -4,9 +4,9 @@
 //! An episode drives the robot from a start pose toward a goal point (later a PRM waypoint).
 //! Observation, in this order, each scaled to about [-1, 1]:
 //! the lidar ranges `2 r / r_max - 1` (as MathWorks' example does; with `env.scan_stack` = k,
-//! the newest scan and then k - 1 earlier ones, `env.scan_stack_every` steps apart), the distance to the goal
-//! `2 min(d / distance_scale, 1) - 1`, the angle to the goal relative to the heading `/ pi`,
-//! and the previous command `2 v / v_max - 1` and `w / w_max`.
+//! the newest scan and then k - 1 earlier ones, `env.scan_stack_every` steps apart), the
+//! distance to the goal `2 min(d / distance_scale, 1) - 1`, the angle to the goal relative to
+//! the heading `/ pi`, and the previous command `2 v / v_max - 1` and `w / w_max`.
 //! Action: the actor's tanh output `a` in [-1, 1]^2, mapped to `v = (a1 + 1) / 2 * v_max` and
 //! `w = a2 * w_max`.
 //! An episode ends by collision or arrival (terminated) or at the step limit (truncated: the

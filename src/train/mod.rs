@@ -19,7 +19,8 @@
 //! The module's files follow the loop's seams: this file holds [`train`] and the loop itself,
 //! read top to bottom; `state` the trainer's state, a fresh start and a resume; `logs` the CSV
 //! logs; `faults` the test-only fault injection, kept out of the loop's reading path; `escape`
-//! the escape exploration; `shield` the safety filter of `[train.shield]`; `grid` the loop of the grid path-planning task (`task = "grid"`).
+//! the escape exploration; `shield` the safety filter of `[train.shield]`; `grid` the loop of
+//! the grid path-planning task (`task = "grid"`).
 
 pub mod escape;
 mod faults;
