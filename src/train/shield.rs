@@ -162,10 +162,11 @@ mod tests {
         assert_eq!(executed[2..], proposed[2..]);
         let (v, w) = envs[0].action_to_command([executed[0], executed[1]]);
         assert!(v < 0.3, "full speed at the wall passed: {v} {w}");
-        // What it drives instead passes the same check, and is no farther than stopping.
+        // What it drives instead passes the same check, and is no farther from the proposal
+        // (0.3, 0) than stopping is.
         let (mut check, cfg) = (s.checks[0].clone(), s.cfg.clone());
         assert!(TrainShield::replacement(&mut check, &cfg, &s.robot, &envs[0], [executed[0], executed[1]]).is_none());
-        assert!((v / 0.3).powi(2) + (w / 1.0).powi(2) <= 1.0 + 1e-9);
+        assert!(((v - 0.3) / 0.3).powi(2) + (w / 1.0).powi(2) <= 1.0 + 1e-9, "{v} {w}");
         // With room, full speed passes untouched.
         let open = [env_facing_wall(2.5)];
         let (mut executed, mut vetoed) = ([0.0f32; 2], [true; 1]);
