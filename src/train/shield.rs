@@ -6,8 +6,8 @@
 //! `prm-ddpg-shield` applies at evaluation ([`Dwa::admissible`]: the command held for a
 //! horizon along the exact arc, the disc kept `inflation` from every hit of the current scan,
 //! or no closer than now), and the replacement is the nearest command in (v, w), each scaled
-//! by its limit, on a grid of the window that passes the check (turning in place always
-//! passes: the disc does not move). The filter reads only the scan the policy reads, nothing
+//! by its limit, on a grid over the robot's limits that passes the check (turning in place
+//! always passes: the disc does not move). The filter reads only the scan the policy reads, nothing
 //! of the map, and remembers nothing between steps, so it has no state to save: a resume
 //! continues exactly.
 
