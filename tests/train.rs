@@ -120,6 +120,22 @@ fn a_shielded_run_collides_less_learns_from_its_proposals_and_resumes_bit_for_bi
     let (shielded, unshielded) = (collisions(&a), collisions(&u));
     assert!(unshielded >= 8, "the unshielded run collided only {unshielded} times: the test shows nothing");
     assert!(shielded * 4 <= unshielded, "shielded {shielded} collisions against {unshielded} without");
+    // TensorBoard gets the share of shielded steps the filter vetoed at every log row, only
+    // when shielded.
+    let veto_shares = |d: &Path| -> Vec<f32> {
+        let file = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .find(|p| p.file_name().unwrap().to_string_lossy().starts_with("events.out.tfevents."))
+            .unwrap();
+        let scalars = prm_ddpg::io::tfevents::read_scalars(&file).unwrap();
+        scalars.iter().filter(|s| s.0 == "train/shield_veto_share").map(|s| s.2).collect()
+    };
+    let shares = veto_shares(&a);
+    let rows = std::fs::read_to_string(a.join("train.csv")).unwrap().lines().count() - 1;
+    assert_eq!(shares.len(), rows, "{shares:?}");
+    assert!(shares.iter().all(|s| (0.0..=1.0).contains(s)) && shares.iter().any(|s| *s > 0.0), "{shares:?}");
+    assert!(veto_shares(&u).is_empty());
     // The penalty is part of what is learned: without it the same proposals train other
     // weights.
     let p = dir.path().join("p");

@@ -24,6 +24,12 @@ pub(super) struct Interval {
     pub(super) actor_n: u64,
     pub(super) actor: f64,
     pub(super) q: f64,
+    /// Steps of shielded environments (`[train.shield]`) in the interval, and how many of
+    /// them the filter vetoed (states saved before the shield read 0).
+    #[serde(default)]
+    pub(super) shielded: u64,
+    #[serde(default)]
+    pub(super) vetoed: u64,
 }
 
 impl Interval {
@@ -121,6 +127,9 @@ impl Logs {
         let mut values = vec![("train/critic_loss", i.critic / n), ("train/mean_q", i.q / n)];
         if i.actor_n > 0 {
             values.push(("train/actor_loss", i.actor / i.actor_n as f64));
+        }
+        if i.shielded > 0 {
+            values.push(("train/shield_veto_share", i.vetoed as f64 / i.shielded as f64));
         }
         values.extend([
             ("train/noise_std", noise_std),

@@ -233,6 +233,8 @@ impl Trainer {
             }
             let driven = if self.shield.enabled() {
                 self.shield.filter(self.envs.envs(), &actions, &mut executed, &mut vetoed);
+                interval.shielded += self.cfg.train.shield.envs as u64;
+                interval.vetoed += vetoed.iter().filter(|v| **v).count() as u64;
                 &executed
             } else {
                 &actions
