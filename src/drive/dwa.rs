@@ -804,12 +804,6 @@ impl Dwa {
             }
         }
     }
-
-    /// The action in [-1, 1]^2 that [`NavEnv::action_to_command`] maps to `(v, w)`.
-    fn action(&self, v: Real, w: Real) -> [f32; 2] {
-        let rc = &self.robot.config;
-        [(2.0 * v / rc.v_max - 1.0) as f32, (w / rc.w_max) as f32]
-    }
 }
 
 impl LocalController for Dwa {
@@ -837,7 +831,7 @@ impl LocalController for Dwa {
         let decision = self.step(&sensed);
         self.ranges = ranges;
         let d = decision?;
-        Ok(self.action(d.v, d.w))
+        Ok(self.robot.action_for(d.v, d.w))
     }
 
     /// DWA turns in place when its own scores say so; the follower's rule, a crutch for the

@@ -109,6 +109,12 @@ impl DiffDrive {
         (v, w)
     }
 
+    /// The actor's action in [-1, 1]^2 for the command `(v, w)`: the inverse of
+    /// `NavEnv::action_to_command`, for controllers that drive where the policy would.
+    pub fn action_for(&self, v: f64, w: f64) -> [f32; 2] {
+        [(2.0 * v / self.config.v_max - 1.0) as f32, (w / self.config.w_max) as f32]
+    }
+
     /// Pose after one control period with the command clamped to the limits.
     pub fn step(&self, pose: Pose, v: f64, w: f64) -> Pose {
         let (v, w) = self.clamp(v, w);

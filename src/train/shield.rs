@@ -7,9 +7,9 @@
 //! horizon along the exact arc, the disc kept `inflation` from every hit of the current scan,
 //! or no closer than now), and the replacement is the nearest command in (v, w), each scaled
 //! by its limit, on a grid over the robot's limits that passes the check (turning in place
-//! always passes: the disc does not move). The filter reads only the scan the policy reads, nothing
-//! of the map, and remembers nothing between steps, so it has no state to save: a resume
-//! continues exactly.
+//! always passes: the disc does not move). The filter reads only the scan the policy reads,
+//! nothing of the map, and remembers nothing between steps, so it has no state to save: a
+//! resume continues exactly.
 
 use crate::config::TrainShieldConfig;
 use crate::drive::dwa::{Dwa, DwaConfig, Sensed};
@@ -112,7 +112,7 @@ impl TrainShield {
         // Nothing on the grid passed (a disc already touching): stop and keep the turn, which
         // does not move the disc.
         let (_, cv, cw) = best;
-        Some([(2.0 * cv / v_max - 1.0) as f32, (cw / w_max) as f32])
+        Some(robot.action_for(cv, cw))
     }
 }
 
