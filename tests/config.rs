@@ -72,6 +72,10 @@ fn bad_values_name_file_key_and_range() {
     assert!(e.contains("train.shield.envs = 5") && e.contains("train.n_envs (4)"), "{e}");
     let e = load_text("[train.shield]\npenalty = -1\n");
     assert!(e.contains("train.shield.penalty = -1"), "{e}");
+    let e = load_text("[train.shield]\nimitation = 1.0\n");
+    assert!(e.contains("train.shield.imitation = 1") && e.contains("train.shield.envs"), "{e}");
+    let e = load_text("[train.shield]\nenvs = 2\nimitation = 500\n");
+    assert!(e.contains("train.shield.imitation = 500"), "{e}");
     let e = load_text("[agent]\nalgorithm = \"dqn\"\n[train.shield]\nenvs = 2\n");
     assert!(e.contains("train.shield.envs = 2") && e.contains("dqn"), "{e}");
     let e = load_text("[env]\nscan_stack = 0\n");

@@ -95,16 +95,20 @@ fn collisions(dir: &Path) -> usize {
     text.lines().skip(1).filter(|l| l.split(',').nth(5) == Some("collision")).count()
 }
 
+/// SMALL on three 10 m forests, every environment behind the training shield from the first
+/// (random) step, 2,400 steps, with `extra` lines in `[train.shield]`.
+fn shielded_forests(extra: &str) -> String {
+    small().replace("max_steps = 1200", "max_steps = 2400").replace(
+        "train = [\"open.toml\"]",
+        "train = [\"open.toml\"]\ngenerate = [{ kind = \"forest\", seeds = [0, 3], width = 10.0, height = 10.0 }]",
+    ) + "[train.shield]\nenvs = 4\n"
+        + extra
+}
+
 #[test]
 fn a_shielded_run_collides_less_learns_from_its_proposals_and_resumes_bit_for_bit() {
     let dir = tempfile::tempdir().unwrap();
-    // Three 10 m forests, every environment behind the filter from the first (random) step,
-    // 2,400 steps.
-    let body = small().replace("max_steps = 1200", "max_steps = 2400").replace(
-        "train = [\"open.toml\"]",
-        "train = [\"open.toml\"]\ngenerate = [{ kind = \"forest\", seeds = [0, 3], width = 10.0, height = 10.0 }]",
-    ) + "[train.shield]\nenvs = 4\n";
-    let cfg = experiment(dir.path(), &body);
+    let cfg = experiment(dir.path(), &shielded_forests(""));
     let (a, b, u) = (dir.path().join("a"), dir.path().join("b"), dir.path().join("u"));
     run(&cfg, &a, false, |_| {}).unwrap();
     run(&cfg, &b, false, |c| c.train.max_steps = 600).unwrap();
@@ -142,6 +146,49 @@ fn a_shielded_run_collides_less_learns_from_its_proposals_and_resumes_bit_for_bi
     run(&cfg, &p, false, |c| c.train.shield.penalty = 0.0).unwrap();
     let actor = |d: &Path| parts(d).into_iter().find(|x| x.0 == "agent.actor").unwrap().1;
     assert_ne!(actor(&a), actor(&p));
+}
+
+/// Mean squared distance from `policy`'s actions to the recorded replacements of `guide`.
+fn imitation_gap(policy: &Path, guide: &prm_ddpg::rl::ReplayBuffer) -> f64 {
+    let (agent, _) = prm_ddpg::experiment::load_policy(policy).unwrap();
+    let rows: Vec<_> = (0..guide.len()).map(|i| guide.get(i).unwrap()).collect();
+    let obs: Vec<f32> = rows.iter().flat_map(|t| t.obs.iter().copied()).collect();
+    let acts = agent.act(&obs, rows.len()).unwrap();
+    let sum: f64 = rows
+        .iter()
+        .enumerate()
+        .map(|(i, t)| (0..2).map(|k| f64::from(acts[2 * i + k] - t.action[k]).powi(2)).sum::<f64>())
+        .sum();
+    sum / rows.len() as f64
+}
+
+#[test]
+fn an_imitating_run_learns_the_shields_replacements_and_resumes_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = experiment(dir.path(), &shielded_forests("imitation = 20.0\n"));
+    let (a, b, p) = (dir.path().join("a"), dir.path().join("b"), dir.path().join("p"));
+    run(&cfg, &a, false, |_| {}).unwrap();
+    run(&cfg, &b, false, |c| c.train.max_steps = 600).unwrap();
+    run(&cfg, &b, true, |_| {}).unwrap();
+    let (pa, pb) = (parts(&a), parts(&b));
+    assert!(pa.iter().any(|x| x.0 == "train.guide"), "the checkpoint keeps the replacements");
+    assert_eq!(pa.iter().map(|p| &p.0).collect::<Vec<_>>(), pb.iter().map(|p| &p.0).collect::<Vec<_>>());
+    for ((name, x), (_, y)) in pa.iter().zip(&pb) {
+        assert!(x == y, "part {name} differs between the straight run and the resumed one");
+    }
+    // The same shielded run without imitation: its actor stays further from what the filter
+    // drove in the imitating run's vetoed states.
+    run(&cfg, &p, false, |c| c.train.shield.imitation = 0.0).unwrap();
+    assert!(!parts(&p).iter().any(|x| x.0 == "train.guide"));
+    let bytes = pa.iter().find(|x| x.0 == "train.guide").unwrap().1.clone();
+    let guide = prm_ddpg::rl::ReplayBuffer::from_bytes(&bytes, Path::new("train.guide")).unwrap();
+    assert!(guide.len() >= 30, "only {} vetoed steps recorded: the test shows nothing", guide.len());
+    let (with, without) =
+        (imitation_gap(&a.join("checkpoint.bin"), &guide), imitation_gap(&p.join("checkpoint.bin"), &guide));
+    assert!(with * 2.0 < without, "imitating: {with:.4}, not imitating: {without:.4}");
+    // A checkpoint trained without imitation does not resume with it (nothing was recorded).
+    let e = run(&cfg, &p, true, |c| c.train.max_steps = 3000).unwrap_err().to_string();
+    assert!(e.contains("train.shield.imitation") && e.contains("checkpoint.bin"), "{e}");
 }
 
 #[test]

@@ -165,11 +165,15 @@ pub struct TrainShieldConfig {
     /// Subtracted from the reward of a step whose command was vetoed (default 1; the paper's
     /// terms reach at most 0.315 a step). Range 0 to 1,000.
     pub penalty: Real,
+    /// Weight of an imitation term in the actor's loss (default 0: off): the squared distance
+    /// from the actor's action to the filter's replacement, over a batch of vetoed states, so
+    /// the policy learns to do alone what the filter did for it. Range 0 to 100.
+    pub imitation: Real,
 }
 
 impl Default for TrainShieldConfig {
     fn default() -> Self {
-        Self { envs: 0, horizon_s: 1.0, inflation: 0.05, penalty: 1.0 }
+        Self { envs: 0, horizon_s: 1.0, inflation: 0.05, penalty: 1.0, imitation: 0.0 }
     }
 }
 
@@ -178,6 +182,15 @@ impl Validate for TrainShieldConfig {
         validate::count_in_range("train.shield.envs", self.envs, 0, 4096)?;
         validate::in_range("train.shield.horizon_s", self.horizon_s, 0.2, 10.0)?;
         validate::in_range("train.shield.inflation", self.inflation, 0.0, 1.0)?;
-        validate::in_range("train.shield.penalty", self.penalty, 0.0, 1000.0)
+        validate::in_range("train.shield.penalty", self.penalty, 0.0, 1000.0)?;
+        validate::in_range("train.shield.imitation", self.imitation, 0.0, 100.0)?;
+        if self.imitation > 0.0 && self.envs == 0 {
+            return Err(FieldError::new(
+                "train.shield.imitation",
+                self.imitation,
+                "needs train.shield.envs of at least 1: it imitates the filter's replacements",
+            ));
+        }
+        Ok(())
     }
 }

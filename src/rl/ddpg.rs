@@ -11,6 +11,9 @@
 //! 3. Every `policy_delay` updates (every update for DDPG), actor step (eqs. 5-7): loss
 //!    `-mean_M Q_1(s, mu(s))` through the just-updated first critic, Adam on the actor only;
 //!    then the soft target updates (eqs. 8-9) `w' <- (1 - tau) w' + tau w` for actor and critics.
+//!    [`Agent::update_imitating`] adds to that loss `weight * mean_G |mu(s_g) - a_g|^2` over a
+//!    second batch `G` of states and the actions to imitate there (the training shield's
+//!    replacements, `train.shield.imitation`); the critic never sees that batch.
 //!
 //! Both optimisers are Adam with coupled L2 regularisation (`grad + l2 * w`, biases included)
 //! and per-tensor gradient clipping to an L2 norm of `grad_threshold`. Burn applies them in the
@@ -45,7 +48,8 @@ const TARGET_NOISE_STREAM: u64 = 1;
 pub struct UpdateStats {
     /// Critic loss (eq. 4): the mean squared TD error, summed over the critics.
     pub critic_loss: f32,
-    /// Actor loss `-mean Q(s, mu(s))`, or `None` on an update where the actor was delayed.
+    /// Actor loss `-mean Q(s, mu(s))` (plus any imitation term), or `None` on an update where
+    /// the actor was delayed.
     pub actor_loss: Option<f32>,
     /// Mean of the first critic's `Q(s, a)` over the batch, before its step.
     pub mean_q: f32,
@@ -207,10 +211,16 @@ impl Agent {
     /// One DDPG/TD3 update on `batch` (see the module docs). On `Err` the networks that were
     /// not yet stepped are unchanged; the run should stop.
     pub fn update(&mut self, batch: &Batch) -> Result<UpdateStats> {
+        self.update_imitating(batch, None)
+    }
+
+    /// [`update`](Self::update), with the actor also pulled toward `guide`'s actions on
+    /// `guide`'s states with `weight` (step 3 of the module docs); `None` is `update`.
+    pub fn update_imitating(&mut self, batch: &Batch, guide: Option<(&Batch, f32)>) -> Result<UpdateStats> {
         let _ftz = FlushToZero::enable();
         let (critic_loss, mean_q) = self.critic_step(batch)?;
         let actor_loss = if self.updates.is_multiple_of(self.cfg.policy_delay as u64) {
-            let loss = self.actor_step(batch)?;
+            let loss = self.actor_step_imitating(batch, guide)?;
             self.soft_update_targets();
             Some(loss)
         } else {
@@ -320,6 +330,12 @@ impl Agent {
     /// Step 3 of the update: one Adam step on the actor along `-mean Q_1(s, mu(s))`; the
     /// critic is read, not stepped. Returns the actor loss. Does not touch the targets.
     pub fn actor_step(&mut self, batch: &Batch) -> Result<f32> {
+        self.actor_step_imitating(batch, None)
+    }
+
+    /// [`actor_step`](Self::actor_step) with `weight` times the mean squared distance from
+    /// `mu(s)` to `guide`'s actions on `guide`'s states added to the loss.
+    pub fn actor_step_imitating(&mut self, batch: &Batch, guide: Option<(&Batch, f32)>) -> Result<f32> {
         let _ftz = FlushToZero::enable();
         self.check_batch(batch)?;
         let (n, o) = (batch.len, self.shape.obs_dim);
@@ -328,7 +344,15 @@ impl Agent {
         // computed for its weights (`no_grad` is permanent, hence the clone).
         let critic = self.critics[0].clone().no_grad();
         let q = critic.forward(obs.clone(), self.actor.forward(obs)); // [n, 1]
-        let loss = q.mean().neg(); // [1]
+        let mut loss = q.mean().neg(); // [1]
+        if let Some((g, weight)) = guide {
+            self.check_batch(g)?;
+            let m = g.len;
+            let g_obs = Tensor::<2>::from_data(TensorData::new(g.obs.clone(), [m, o]), &self.device);
+            let target = Tensor::<2>::from_data(TensorData::new(g.action.clone(), [m, ACTION_DIM]), &self.device);
+            let gap = (self.actor.forward(g_obs) - target).square().sum_dim(1).mean(); // [1]
+            loss = loss + gap.mul_scalar(weight);
+        }
         let loss_value: f32 = loss.clone().into_scalar();
         if !loss_value.is_finite() {
             return Err(Error::Numerical(format!(

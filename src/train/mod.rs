@@ -180,6 +180,8 @@ impl Trainer {
         // What the environments drive when the training shield replaces a proposal.
         let mut executed = vec![0.0f32; n * ACTION_DIM];
         let mut vetoed = vec![false; n];
+        // The shield's replacements the actor imitates in an update (`train.shield.imitation`).
+        let mut guide_batch = Batch::default();
         let mut interval = std::mem::take(&mut self.state.interval);
         let mut last_log = (Instant::now(), self.state.steps);
         let reason = loop {
@@ -263,6 +265,20 @@ impl Trainer {
                     terminated: r.terminated,
                     truncated: r.truncated,
                 })?;
+                if let (true, Some(guide)) = (vetoed[i], &mut self.guide) {
+                    let state = &obs[i * d..(i + 1) * d];
+                    let action = &executed[i * ACTION_DIM..(i + 1) * ACTION_DIM];
+                    // Only the state and the replacement are read (the actor imitates it).
+                    let t = Transition {
+                        obs: state,
+                        action,
+                        reward: 0.0,
+                        next_obs: state,
+                        terminated: false,
+                        truncated: false,
+                    };
+                    guide.push(&t)?;
+                }
             }
             self.state.steps += n as u64;
             for ep in &finished {
@@ -290,7 +306,18 @@ impl Trainer {
                             if fault {
                                 batch.reward[0] = f32::NAN;
                             }
-                            let s = agent.update(&batch);
+                            let guided = match &self.guide {
+                                Some(g) if !g.is_empty() => {
+                                    g.sample_into(
+                                        &mut self.state.replay_rng,
+                                        self.cfg.agent.batch_size,
+                                        &mut guide_batch,
+                                    )?;
+                                    Some((&guide_batch, self.shield.imitation()))
+                                }
+                                _ => None,
+                            };
+                            let s = agent.update_imitating(&batch, guided);
                             let s = s.map_err(|e| self.stopped(e))?;
                             interval.add(s.critic_loss, s.actor_loss, s.mean_q);
                         }

@@ -11,7 +11,7 @@ use super::logs::{Interval, truncate_logs};
 use super::{
     StopReason,
     escape::{Escape, EscapeSlot},
-    shield::TrainShield,
+    shield::{GUIDE_CAPACITY, TrainShield},
 };
 use crate::config::ExperimentConfig;
 use crate::env::{VecEnv, VecEnvState};
@@ -203,6 +203,38 @@ pub(super) fn add_replay(
     }
 }
 
+/// The record of the training shield's replacements that `train.shield.imitation` learns
+/// from, when it is on: its states and the actions the filter drove there.
+fn new_guide(cfg: &ExperimentConfig, obs_dim: usize) -> Result<Option<ReplayBuffer>> {
+    if cfg.train.shield.imitation <= 0.0 {
+        return Ok(None);
+    }
+    let capacity = GUIDE_CAPACITY.min(cfg.agent.buffer_capacity);
+    ReplayBuffer::new(capacity, obs_dim, ACTION_DIM).map(Some)
+}
+
+/// The checkpoint's record of the shield's replacements (`train.guide`), when the config
+/// imitates them; checked against the config like the replay buffer.
+fn read_guide(bundle: &Bundle, path: &Path, cfg: &ExperimentConfig, obs_dim: usize) -> Result<Option<ReplayBuffer>> {
+    let Some(fresh) = new_guide(cfg, obs_dim)? else {
+        return Ok(None);
+    };
+    let Some(bytes) = bundle.get("train.guide") else {
+        return Err(Error::checkpoint(
+            path,
+            "holds no `train.guide` part (the shield's replacements that train.shield.imitation learns from), so training cannot resume exactly; resume with the imitation it was trained with, or start a new run",
+        ));
+    };
+    let guide = ReplayBuffer::from_bytes(bytes, path)?;
+    if (guide.capacity(), guide.obs_dim(), guide.action_dim()) != (fresh.capacity(), obs_dim, ACTION_DIM) {
+        return Err(Error::checkpoint(
+            path,
+            "its `train.guide` part does not fit the config: the parts come from different runs",
+        ));
+    }
+    Ok(Some(guide))
+}
+
 /// The maps' fingerprints a checkpoint keeps: the training maps', then the validation maps'
 /// when they are configured apart (so runs without them keep their old fingerprints).
 fn fingerprints(cfg: &ExperimentConfig, worlds: &[Arc<World>], val_worlds: &[Arc<World>]) -> Vec<u32> {
@@ -232,6 +264,7 @@ struct Parts {
     agent: Learner,
     replay: ReplayBuffer,
     priorities: Option<Priorities>,
+    guide: Option<ReplayBuffer>,
     noise: ActionNoise,
     escape: Escape,
     envs: VecEnv,
@@ -248,6 +281,8 @@ pub(super) struct Trainer {
     pub(super) replay: ReplayBuffer,
     /// Prioritized replay's priorities (DQN with `agent.dqn.prioritized`), one per replay row.
     pub(super) priorities: Option<Priorities>,
+    /// The shield's replacements the actor imitates (`train.shield.imitation` > 0).
+    pub(super) guide: Option<ReplayBuffer>,
     pub(super) noise: ActionNoise,
     pub(super) escape: Escape,
     /// The safety filter of `[train.shield]` (no environment when off).
@@ -284,6 +319,7 @@ impl Trainer {
         let agent = Learner::new(obs_dim, cfg.discrete_actions(), &cfg.agent, rng::derive_seed(seed, "agent", 0))?;
         let replay = ReplayBuffer::new(cfg.agent.buffer_capacity, obs_dim, replay_action_dim(&cfg.agent))?;
         let priorities = uses_priorities(&cfg.agent).then(|| Priorities::new(cfg.agent.buffer_capacity));
+        let guide = new_guide(&cfg, obs_dim)?;
         let noise = ActionNoise::new(&cfg.agent.noise, cfg.train.n_envs, ACTION_DIM);
         let envs = Self::make_envs(&cfg, &worlds)?;
         let escape = Escape::new(&cfg.train.escape, &envs.positions());
@@ -317,7 +353,7 @@ impl Trainer {
         for log in LOGS {
             write_atomic(&out.join(log.name), format!("{}\n", log.header()).as_bytes())?;
         }
-        let parts = Parts { agent, replay, priorities, noise, escape, envs, state, eval_set };
+        let parts = Parts { agent, replay, priorities, guide, noise, escape, envs, state, eval_set };
         Ok(Self::assemble(cfg, val_worlds, parts, out, Vec::new(), lock))
     }
 
@@ -330,7 +366,7 @@ impl Trainer {
         repairs: Vec<String>,
         lock: DirLock,
     ) -> Self {
-        let Parts { agent, replay, priorities, noise, escape, envs, state, eval_set } = parts;
+        let Parts { agent, replay, priorities, guide, noise, escape, envs, state, eval_set } = parts;
         let robot = DiffDrive::new(cfg.robot.clone());
         let shield = TrainShield::new(&cfg.train.shield, &cfg.dwa, &robot, &cfg.lidar);
         Self {
@@ -340,6 +376,7 @@ impl Trainer {
             agent,
             replay,
             priorities,
+            guide,
             noise,
             escape,
             envs,
@@ -407,6 +444,7 @@ impl Trainer {
             ));
         }
         let (replay, priorities) = read_replay(&bundle, &path, &cfg.agent, obs_dim)?;
+        let guide = read_guide(&bundle, &path, &cfg, obs_dim)?;
         let noise = ActionNoise::from_state(&cfg.agent.noise, state.noise.clone(), cfg.train.n_envs, ACTION_DIM)
             .ok_or_else(|| Error::checkpoint(&path, "the saved exploration noise does not match train.n_envs"))?;
         let mut envs = Self::make_envs(&cfg, &worlds)?;
@@ -421,7 +459,7 @@ impl Trainer {
         let eval_set = eval_scenarios(&cfg, &val_worlds)?;
         let mut repairs = adjusted;
         repairs.extend(truncate_logs(out, state.steps)?);
-        let parts = Parts { agent, replay, priorities, noise, escape, envs, state, eval_set };
+        let parts = Parts { agent, replay, priorities, guide, noise, escape, envs, state, eval_set };
         Ok(Self::assemble(cfg, val_worlds, parts, out, repairs, lock))
     }
 
@@ -437,6 +475,9 @@ impl Trainer {
         bundle.insert("train.state", state);
         bundle.insert("train.config", config_to_toml(&self.cfg)?.into_bytes());
         add_replay(&mut bundle, self.cfg.train.save_replay, &self.replay, self.priorities.as_ref());
+        if let (true, Some(guide)) = (self.cfg.train.save_replay, &self.guide) {
+            bundle.insert("train.guide", guide.to_bytes());
+        }
         bundle.write(&self.out.join(CHECKPOINT_FILE))
     }
 
