@@ -39,6 +39,17 @@ fn parts(dir: &Path) -> Vec<(String, Vec<u8>)> {
     names.into_iter().map(|n| (n.clone(), b.get(&n).unwrap().to_vec())).collect()
 }
 
+/// The checkpoint parts of the straight run in `a`, after asserting that the resumed run in
+/// `b` holds the same parts, byte for byte.
+fn assert_same_parts(a: &Path, b: &Path) -> Vec<(String, Vec<u8>)> {
+    let (pa, pb) = (parts(a), parts(b));
+    assert_eq!(pa.iter().map(|p| &p.0).collect::<Vec<_>>(), pb.iter().map(|p| &p.0).collect::<Vec<_>>());
+    for ((name, x), (_, y)) in pa.iter().zip(&pb) {
+        assert!(x == y, "part {name} differs between the straight run and the resumed one");
+    }
+    pa
+}
+
 /// SMALL with both training curricula that carry state across steps: failed episodes retried
 /// and escape exploration.
 fn small_with_curricula() -> String {
@@ -57,11 +68,7 @@ fn resume_continues_bit_for_bit_and_runs_reproduce() {
     assert_eq!(first.steps, 600);
     let second = run(&cfg, &b, true, |_| {}).unwrap();
     assert_eq!(second.steps, 1200);
-    let (pa, pb) = (parts(&a), parts(&b));
-    assert_eq!(pa.iter().map(|p| &p.0).collect::<Vec<_>>(), pb.iter().map(|p| &p.0).collect::<Vec<_>>());
-    for ((name, x), (_, y)) in pa.iter().zip(&pb) {
-        assert!(x == y, "part {name} differs between the straight run and the resumed one");
-    }
+    let pa = assert_same_parts(&a, &b);
     // The logs read as one run.
     for log in ["episodes.csv", "eval.csv"] {
         assert_eq!(
@@ -113,9 +120,7 @@ fn a_shielded_run_collides_less_learns_from_its_proposals_and_resumes_bit_for_bi
     run(&cfg, &a, false, |_| {}).unwrap();
     run(&cfg, &b, false, |c| c.train.max_steps = 600).unwrap();
     run(&cfg, &b, true, |_| {}).unwrap();
-    for ((name, x), (_, y)) in parts(&a).iter().zip(&parts(&b)) {
-        assert!(x == y, "part {name} differs between the straight run and the resumed one");
-    }
+    assert_same_parts(&a, &b);
     assert_eq!(
         std::fs::read_to_string(a.join("episodes.csv")).unwrap(),
         std::fs::read_to_string(b.join("episodes.csv")).unwrap()
@@ -170,12 +175,8 @@ fn an_imitating_run_learns_the_shields_replacements_and_resumes_bit_for_bit() {
     run(&cfg, &a, false, |_| {}).unwrap();
     run(&cfg, &b, false, |c| c.train.max_steps = 600).unwrap();
     run(&cfg, &b, true, |_| {}).unwrap();
-    let (pa, pb) = (parts(&a), parts(&b));
+    let pa = assert_same_parts(&a, &b);
     assert!(pa.iter().any(|x| x.0 == "train.guide"), "the checkpoint keeps the replacements");
-    assert_eq!(pa.iter().map(|p| &p.0).collect::<Vec<_>>(), pb.iter().map(|p| &p.0).collect::<Vec<_>>());
-    for ((name, x), (_, y)) in pa.iter().zip(&pb) {
-        assert!(x == y, "part {name} differs between the straight run and the resumed one");
-    }
     // The same shielded run without imitation: its actor stays further from what the filter
     // drove in the imitating run's vetoed states.
     run(&cfg, &p, false, |c| c.train.shield.imitation = 0.0).unwrap();

@@ -163,18 +163,8 @@ pub(super) fn read_replay(
             "holds no replay buffer (saved with train.save_replay = false), so training cannot resume exactly; start a new run, or evaluate this checkpoint",
         ));
     };
-    let replay = ReplayBuffer::from_bytes(bytes, path)?;
-    let want = (agent.buffer_capacity, obs_dim, replay_action_dim(agent));
-    let got = (replay.capacity(), replay.obs_dim(), replay.action_dim());
-    if got != want {
-        return Err(Error::checkpoint(
-            path,
-            format!(
-                "its replay buffer (capacity {}, obs_dim {}, action_dim {}) does not fit the config (capacity {}, obs_dim {}, action_dim {}): the parts come from different runs",
-                got.0, got.1, got.2, want.0, want.1, want.2
-            ),
-        ));
-    }
+    let replay =
+        buffer_of_shape(bytes, path, "replay buffer", (agent.buffer_capacity, obs_dim, replay_action_dim(agent)))?;
     let priorities = match (uses_priorities(agent), bundle.get("train.priorities")) {
         (false, _) => None,
         (true, Some(bytes)) => Some(Priorities::from_bytes(bytes, agent.buffer_capacity, path)?),
@@ -203,20 +193,40 @@ pub(super) fn add_replay(
     }
 }
 
+/// The saved buffer `bytes` (the checkpoint's `what`, read from `path`), refused unless its
+/// capacity, `obs_dim` and action width are `want`: the one shape check of every buffer a
+/// resume reads.
+fn buffer_of_shape(bytes: &[u8], path: &Path, what: &str, want: (usize, usize, usize)) -> Result<ReplayBuffer> {
+    let buffer = ReplayBuffer::from_bytes(bytes, path)?;
+    let got = (buffer.capacity(), buffer.obs_dim(), buffer.action_dim());
+    if got != want {
+        return Err(Error::checkpoint(
+            path,
+            format!(
+                "its {what} (capacity {}, obs_dim {}, action_dim {}) does not fit the config (capacity {}, obs_dim {}, action_dim {}): the parts come from different runs",
+                got.0, got.1, got.2, want.0, want.1, want.2
+            ),
+        ));
+    }
+    Ok(buffer)
+}
+
+/// How many of the shield's replacements `train.shield.imitation` keeps, or `None` when it
+/// is off.
+fn guide_capacity(cfg: &ExperimentConfig) -> Option<usize> {
+    (cfg.train.shield.imitation > 0.0).then(|| GUIDE_CAPACITY.min(cfg.agent.buffer_capacity))
+}
+
 /// The record of the training shield's replacements that `train.shield.imitation` learns
 /// from, when it is on: its states and the actions the filter drove there.
 fn new_guide(cfg: &ExperimentConfig, obs_dim: usize) -> Result<Option<ReplayBuffer>> {
-    if cfg.train.shield.imitation <= 0.0 {
-        return Ok(None);
-    }
-    let capacity = GUIDE_CAPACITY.min(cfg.agent.buffer_capacity);
-    ReplayBuffer::new(capacity, obs_dim, ACTION_DIM).map(Some)
+    guide_capacity(cfg).map(|capacity| ReplayBuffer::new(capacity, obs_dim, ACTION_DIM)).transpose()
 }
 
 /// The checkpoint's record of the shield's replacements (`train.guide`), when the config
 /// imitates them; checked against the config like the replay buffer.
 fn read_guide(bundle: &Bundle, path: &Path, cfg: &ExperimentConfig, obs_dim: usize) -> Result<Option<ReplayBuffer>> {
-    let Some(fresh) = new_guide(cfg, obs_dim)? else {
+    let Some(capacity) = guide_capacity(cfg) else {
         return Ok(None);
     };
     let Some(bytes) = bundle.get("train.guide") else {
@@ -225,14 +235,7 @@ fn read_guide(bundle: &Bundle, path: &Path, cfg: &ExperimentConfig, obs_dim: usi
             "holds no `train.guide` part (the shield's replacements that train.shield.imitation learns from), so training cannot resume exactly; resume with the imitation it was trained with, or start a new run",
         ));
     };
-    let guide = ReplayBuffer::from_bytes(bytes, path)?;
-    if (guide.capacity(), guide.obs_dim(), guide.action_dim()) != (fresh.capacity(), obs_dim, ACTION_DIM) {
-        return Err(Error::checkpoint(
-            path,
-            "its `train.guide` part does not fit the config: the parts come from different runs",
-        ));
-    }
-    Ok(Some(guide))
+    buffer_of_shape(bytes, path, "`train.guide` part", (capacity, obs_dim, ACTION_DIM)).map(Some)
 }
 
 /// The maps' fingerprints a checkpoint keeps: the training maps', then the validation maps'
