@@ -15,7 +15,7 @@ use rand::{Rng, SeedableRng};
 
 mod common;
 
-use common::{experiment, fails_with, succeeds};
+use common::{assert_same_parts, experiment, fails_with, parts, succeeds};
 
 /// D3QN with every option that keeps state across updates: prioritized replay, 3-step
 /// returns, hard target copies, epsilon decaying within the run.
@@ -36,14 +36,6 @@ fn run(cfg_path: &Path, out: &Path, resume: bool, max_steps: Option<u64>) -> prm
     train(cfg, cfg_path, &RunOptions { out: out.to_path_buf(), resume, quiet: true, stop: None }).unwrap()
 }
 
-/// Every part of a checkpoint except the config copy (whose max_steps may differ).
-fn parts(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let b = Bundle::read(&dir.join("checkpoint.bin")).unwrap();
-    let mut names: Vec<String> = b.names().into_iter().map(String::from).filter(|n| n != "train.config").collect();
-    names.sort();
-    names.into_iter().map(|n| (n.clone(), b.get(&n).unwrap().to_vec())).collect()
-}
-
 #[test]
 fn d3qn_resumes_bit_for_bit_and_runs_reproduce() {
     let dir = tempfile::tempdir().unwrap();
@@ -52,16 +44,12 @@ fn d3qn_resumes_bit_for_bit_and_runs_reproduce() {
     run(&cfg, &a, false, None);
     assert_eq!(run(&cfg, &b, false, Some(600)).steps, 600);
     assert_eq!(run(&cfg, &b, true, None).steps, 1200);
-    let (pa, pb) = (parts(&a), parts(&b));
+    let pa = assert_same_parts(&a, &b);
     let names: Vec<&str> = pa.iter().map(|p| p.0.as_str()).collect();
     for part in ["dqn.meta", "dqn.q", "dqn.q_target", "dqn.optim", "train.priorities", "train.replay"] {
         assert!(names.contains(&part), "no part {part} in {names:?}");
     }
     assert!(!names.contains(&"agent.actor"), "a DQN checkpoint holds no actor: {names:?}");
-    assert_eq!(names, pb.iter().map(|p| p.0.as_str()).collect::<Vec<_>>());
-    for ((name, x), (_, y)) in pa.iter().zip(&pb) {
-        assert!(x == y, "part {name} differs between the straight run and the resumed one");
-    }
     for log in ["episodes.csv", "eval.csv"] {
         assert_eq!(std::fs::read_to_string(a.join(log)).unwrap(), std::fs::read_to_string(b.join(log)).unwrap());
     }
@@ -289,12 +277,9 @@ fn the_grid_task_trains_resumes_exactly_and_plans_with_its_policy() {
     let full = run(&cfg, &a, false, None);
     assert_eq!(run(&cfg, &b, false, Some(8000)).steps, 8000);
     assert_eq!(run(&cfg, &b, true, None).steps, 16000);
-    let (pa, pb) = (parts(&a), parts(&b));
+    let pa = assert_same_parts(&a, &b);
     let names: Vec<&str> = pa.iter().map(|p| p.0.as_str()).collect();
     assert!(names.contains(&"grid.state") && names.contains(&"train.priorities"), "{names:?}");
-    for ((name, x), (_, y)) in pa.iter().zip(&pb) {
-        assert!(x == y, "part {name} differs between the straight run and the resumed one");
-    }
     assert_eq!(
         std::fs::read_to_string(a.join("eval.csv")).unwrap(),
         std::fs::read_to_string(b.join("eval.csv")).unwrap()

@@ -11,7 +11,7 @@ use prm_ddpg::train::{RunOptions, train};
 
 mod common;
 
-use common::{experiment, small_experiment};
+use common::{assert_same_parts, experiment, small_experiment};
 
 fn run(cfg_path: &Path, out: &Path, resume: bool, max_steps: u64) -> prm_ddpg::train::TrainSummary {
     let mut cfg = ExperimentConfig::load(cfg_path).unwrap();
@@ -98,14 +98,6 @@ fn eval_writes_its_files_even_when_the_reader_is_gone() {
     }
 }
 
-/// Every part of the checkpoint in `dir` but the config copy.
-fn parts(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let b = Bundle::read(&dir.join("checkpoint.bin")).unwrap();
-    let mut names: Vec<String> = b.names().into_iter().map(String::from).filter(|n| n != "train.config").collect();
-    names.sort();
-    names.into_iter().map(|n| (n.clone(), b.get(&n).unwrap().to_vec())).collect()
-}
-
 /// Regression: SIGINT ended `train` at once, without a message or a checkpoint of the steps
 /// since the last one. Now it finishes the step, writes a checkpoint, says how to resume and
 /// exits 130; the resumed run ends with the same weights as a run never interrupted.
@@ -146,7 +138,7 @@ fn ctrl_c_checkpoints_says_how_to_resume_and_the_resume_is_exact() {
     let steps = state["steps"].as_u64().unwrap();
     assert!(steps > 0 && steps < 4000, "stopped at {steps}: too late to compare with the 4,000-step run");
     common::succeeds(&["train", "--config", cfg.to_str().unwrap(), "--resume", out.to_str().unwrap(), "--quiet"]);
-    assert!(parts(&straight) == parts(&out), "the resumed run differs from the straight one");
+    assert_same_parts(&straight, &out);
 }
 
 /// Regression: a run's own config.toml could not resume it (relative map paths were stored

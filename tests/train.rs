@@ -13,7 +13,7 @@ use rand::{Rng, SeedableRng};
 
 mod common;
 
-use common::experiment;
+use common::{assert_same_parts, experiment, parts};
 
 /// The shared small experiment with this file's settings.
 fn small() -> String {
@@ -29,25 +29,6 @@ fn run(
     let mut cfg = ExperimentConfig::load(cfg_path)?;
     edit(&mut cfg);
     train(cfg, cfg_path, &RunOptions { out: out.to_path_buf(), resume, quiet: true, stop: None })
-}
-
-/// Every part of a checkpoint except the config copy (whose stopping keys may differ).
-fn parts(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let b = Bundle::read(&dir.join("checkpoint.bin")).unwrap();
-    let mut names: Vec<String> = b.names().into_iter().map(String::from).filter(|n| n != "train.config").collect();
-    names.sort();
-    names.into_iter().map(|n| (n.clone(), b.get(&n).unwrap().to_vec())).collect()
-}
-
-/// The checkpoint parts of the straight run in `a`, after asserting that the resumed run in
-/// `b` holds the same parts, byte for byte.
-fn assert_same_parts(a: &Path, b: &Path) -> Vec<(String, Vec<u8>)> {
-    let (pa, pb) = (parts(a), parts(b));
-    assert_eq!(pa.iter().map(|p| &p.0).collect::<Vec<_>>(), pb.iter().map(|p| &p.0).collect::<Vec<_>>());
-    for ((name, x), (_, y)) in pa.iter().zip(&pb) {
-        assert!(x == y, "part {name} differs between the straight run and the resumed one");
-    }
-    pa
 }
 
 /// SMALL with both training curricula that carry state across steps: failed episodes retried

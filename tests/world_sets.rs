@@ -11,7 +11,7 @@ use prm_ddpg::train::{RunOptions, train};
 
 mod common;
 
-use common::{experiment, fails_with, succeeds};
+use common::{assert_same_parts, experiment, fails_with, succeeds};
 
 /// The small experiment on a folder of two maps and three generated forests, picking best.bin
 /// on two generated rooms worlds (half its cases following PRM routes), with unseen obstacles,
@@ -65,16 +65,7 @@ fn many_worlds_with_unseen_obstacles_train_reproducibly_and_resume_bit_for_bit()
     run(&cfg_path, &a, false, |_| {});
     run(&cfg_path, &b, false, |c| c.train.max_steps = 600);
     run(&cfg_path, &b, true, |_| {});
-    let parts = |d: &Path| {
-        let bundle = Bundle::read(&d.join("checkpoint.bin")).unwrap();
-        let mut names: Vec<String> =
-            bundle.names().into_iter().map(String::from).filter(|n| n != "train.config").collect();
-        names.sort();
-        names.into_iter().map(|n| (n.clone(), bundle.get(&n).unwrap().to_vec())).collect::<Vec<_>>()
-    };
-    for ((name, x), (_, y)) in parts(&a).iter().zip(&parts(&b)) {
-        assert!(x == y, "part {name} differs between the straight run and the resumed one");
-    }
+    assert_same_parts(&a, &b);
     for log in ["episodes.csv", "eval.csv"] {
         let (x, y) = (std::fs::read_to_string(a.join(log)).unwrap(), std::fs::read_to_string(b.join(log)).unwrap());
         assert_eq!(x, y, "{log}");

@@ -1,4 +1,5 @@
-//! Helpers shared by the command-line tests: run the real binary and read what it said.
+//! Helpers shared by the integration tests: run the real binary and read what it said, write
+//! experiments, compare checkpoints.
 #![allow(dead_code)] // each test crate uses its own subset
 
 use std::io::Read;
@@ -127,4 +128,24 @@ pub fn write(dir: &Path, name: &str, text: &str) -> String {
     let p = dir.join(name);
     std::fs::write(&p, text).unwrap();
     p.to_string_lossy().into_owned()
+}
+
+/// Every part of the checkpoint in `dir` but the config copy (whose stopping keys differ
+/// between a straight run and a resumed one), sorted by name.
+pub fn parts(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let b = prm_ddpg::io::Bundle::read(&dir.join("checkpoint.bin")).unwrap();
+    let mut names: Vec<String> = b.names().into_iter().map(String::from).filter(|n| n != "train.config").collect();
+    names.sort();
+    names.into_iter().map(|n| (n.clone(), b.get(&n).unwrap().to_vec())).collect()
+}
+
+/// The checkpoint parts of the straight run in `a`, after asserting that the resumed run in
+/// `b` holds the same parts, byte for byte.
+pub fn assert_same_parts(a: &Path, b: &Path) -> Vec<(String, Vec<u8>)> {
+    let (pa, pb) = (parts(a), parts(b));
+    assert_eq!(pa.iter().map(|p| &p.0).collect::<Vec<_>>(), pb.iter().map(|p| &p.0).collect::<Vec<_>>());
+    for ((name, x), (_, y)) in pa.iter().zip(&pb) {
+        assert!(x == y, "part {name} differs between the straight run and the resumed one");
+    }
+    pa
 }
