@@ -114,6 +114,12 @@ fn planner_section_is_validated() {
 fn replay_memory_is_bounded() {
     let e = load_text("[lidar]\nbeams = 1024\n[agent]\nbuffer_capacity = 2000000\n");
     assert!(e.contains("agent.buffer_capacity") && e.contains("GiB"), "{e}");
+    // The replay buffer alone fits (200k rows of 3,000-odd inputs, about 4.8 GiB); with the
+    // imitation's record of as many rows beside it, it does not.
+    let big = "[lidar]\nbeams = 1000\n[env]\nscan_stack = 3\n[agent]\nbuffer_capacity = 200000\n";
+    assert_eq!(load_text(big), "", "the replay buffer alone fits");
+    let e = load_text(&format!("{big}[train.shield]\nenvs = 2\nimitation = 1.0\n"));
+    assert!(e.contains("train.shield.imitation") && e.contains("GiB") && e.contains("buffer_capacity"), "{e}");
 }
 
 /// The drive limits moved to `[drive]` and pure pursuit to `[pursuit]`: a file written before

@@ -31,7 +31,7 @@ mod train;
 pub use map::{GenerateSpec, MAX_GENERATED_WORLDS, MapSection};
 pub use overrides::{Override, apply_overrides};
 pub use renamed::{RENAMED_KEYS, get as value_at};
-pub use train::{EscapeConfig, TrainConfig, TrainShieldConfig};
+pub use train::{EscapeConfig, GUIDE_CAPACITY, TrainConfig, TrainShieldConfig};
 
 /// Resolves a path written inside a file relative to that file's directory.
 ///
@@ -118,6 +118,13 @@ impl ExperimentConfig {
             Task::Navigation => crate::env::obs_dim(self.lidar.beams, self.env.scan_stack),
             Task::Grid => self.grid.obs_dim(),
         }
+    }
+
+    /// How many of the training shield's replacements `train.shield.imitation` keeps (the
+    /// newest [`GUIDE_CAPACITY`], never more than the replay buffer holds), or `None` when it
+    /// is off. One rule for the trainer, its resume check and the memory check.
+    pub fn guide_capacity(&self) -> Option<usize> {
+        (self.train.shield.imitation > 0.0).then(|| GUIDE_CAPACITY.min(self.agent.buffer_capacity))
     }
 }
 
@@ -218,6 +225,23 @@ impl Validate for ExperimentConfig {
                     self.lidar.beams,
                     self.env.scan_stack,
                     replay_bytes as f64 / (1u64 << 30) as f64,
+                    MAX_REPLAY_BYTES >> 30
+                ),
+            ));
+        }
+        // The record of the shield's replacements is a second buffer of the same rows, allocated
+        // beside the replay buffer and saved in the same checkpoint: both count.
+        let guide_bytes =
+            self.guide_capacity().map_or(Some(0), |c| crate::rl::replay::replay_bytes(c, obs_dim, ACTION_DIM));
+        let both = guide_bytes.and_then(|g| g.checked_add(replay_bytes)).unwrap_or(u64::MAX);
+        if both > MAX_REPLAY_BYTES {
+            return Err(FieldError::new(
+                "train.shield.imitation",
+                self.train.shield.imitation,
+                format!(
+                    "imitation keeps {} of the shield's replacements beside the replay buffer, and the two would take {:.1} GiB, more than the {} GiB allowed: lower agent.buffer_capacity, lidar.beams or env.scan_stack, or set train.shield.imitation = 0",
+                    self.guide_capacity().unwrap_or(0),
+                    both as f64 / (1u64 << 30) as f64,
                     MAX_REPLAY_BYTES >> 30
                 ),
             ));

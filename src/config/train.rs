@@ -171,6 +171,10 @@ pub struct TrainShieldConfig {
     pub imitation: Real,
 }
 
+/// Vetoed states kept for `train.shield.imitation` (the newest; about 68 MB at 40 inputs): a
+/// run of 700k steps with half its environments shielded vetoes some tens of thousands.
+pub const GUIDE_CAPACITY: usize = 200_000;
+
 impl Default for TrainShieldConfig {
     fn default() -> Self {
         Self { envs: 0, horizon_s: 1.0, inflation: 0.05, penalty: 1.0, imitation: 0.0 }

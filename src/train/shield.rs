@@ -10,9 +10,9 @@
 //! always passes: the disc does not move). The filter reads only the scan the policy reads,
 //! nothing of the map, and remembers nothing between steps, so it has no state to save: a
 //! resume continues exactly. With `imitation` the trainer also keeps the vetoed states and
-//! their replacements ([`GUIDE_CAPACITY`] of them, saved with the replay buffer), and the
-//! actor's loss pulls its action toward the replacement there: what the filter did for the
-//! policy, the policy learns to do alone.
+//! their replacements ([`crate::config::GUIDE_CAPACITY`] of them, saved with the replay
+//! buffer), and the actor's loss pulls its action toward the replacement there: what the
+//! filter did for the policy, the policy learns to do alone.
 
 use crate::config::TrainShieldConfig;
 use crate::drive::dwa::{Dwa, DwaConfig, Sensed};
@@ -25,10 +25,6 @@ use crate::sim::robot::DiffDrive;
 const V_CANDIDATES: usize = 11;
 /// Turn rates of the replacement grid, -w_max to w_max (odd: straight ahead is one).
 const W_CANDIDATES: usize = 21;
-
-/// Vetoed states kept for `train.shield.imitation` (the newest; about 68 MB at 40 inputs): a
-/// run of 700k steps with half its environments shielded vetoes some tens of thousands.
-pub const GUIDE_CAPACITY: usize = 200_000;
 
 /// The filter of the shielded environments.
 pub struct TrainShield {

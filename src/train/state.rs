@@ -11,7 +11,7 @@ use super::logs::{Interval, truncate_logs};
 use super::{
     StopReason,
     escape::{Escape, EscapeSlot},
-    shield::{GUIDE_CAPACITY, TrainShield},
+    shield::TrainShield,
 };
 use crate::config::ExperimentConfig;
 use crate::env::{VecEnv, VecEnvState};
@@ -211,22 +211,16 @@ fn buffer_of_shape(bytes: &[u8], path: &Path, what: &str, want: (usize, usize, u
     Ok(buffer)
 }
 
-/// How many of the shield's replacements `train.shield.imitation` keeps, or `None` when it
-/// is off.
-fn guide_capacity(cfg: &ExperimentConfig) -> Option<usize> {
-    (cfg.train.shield.imitation > 0.0).then(|| GUIDE_CAPACITY.min(cfg.agent.buffer_capacity))
-}
-
 /// The record of the training shield's replacements that `train.shield.imitation` learns
 /// from, when it is on: its states and the actions the filter drove there.
 fn new_guide(cfg: &ExperimentConfig, obs_dim: usize) -> Result<Option<ReplayBuffer>> {
-    guide_capacity(cfg).map(|capacity| ReplayBuffer::new(capacity, obs_dim, ACTION_DIM)).transpose()
+    cfg.guide_capacity().map(|capacity| ReplayBuffer::new(capacity, obs_dim, ACTION_DIM)).transpose()
 }
 
 /// The checkpoint's record of the shield's replacements (`train.guide`), when the config
 /// imitates them; checked against the config like the replay buffer.
 fn read_guide(bundle: &Bundle, path: &Path, cfg: &ExperimentConfig, obs_dim: usize) -> Result<Option<ReplayBuffer>> {
-    let Some(capacity) = guide_capacity(cfg) else {
+    let Some(capacity) = cfg.guide_capacity() else {
         return Ok(None);
     };
     let Some(bytes) = bundle.get("train.guide") else {
