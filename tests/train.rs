@@ -261,11 +261,13 @@ fn shipped_policies_load_and_drive() {
     }
     // The generalists sense all round; the shielded one was trained behind the filter and
     // drives here without it.
-    for file in ["generalist/best.bin", "generalist-shielded/best.bin"] {
+    for file in ["generalist/best.bin", "generalist-shielded/best.bin", "generalist-careful/best.bin"] {
         shipped_policy_drives(&Path::new("checkpoints").join(file), 36);
     }
-    let (_, cfg) = prm_ddpg::experiment::load_policy(Path::new("checkpoints/generalist-shielded/best.bin")).unwrap();
-    assert_eq!(cfg.train.shield.envs, 4);
+    for (dir, penalty) in [("generalist-shielded", 1.0), ("generalist-careful", 3.0)] {
+        let (_, cfg) = prm_ddpg::experiment::load_policy(&Path::new("checkpoints").join(dir).join("best.bin")).unwrap();
+        assert_eq!((cfg.train.shield.envs, cfg.train.shield.penalty), (4, penalty), "{dir}");
+    }
 }
 
 fn shipped_policy_drives(path: &Path, beams: usize) {
@@ -280,10 +282,10 @@ fn shipped_policy_drives(path: &Path, beams: usize) {
     .unwrap();
     let (success, collision, _) = outcome_rates(&rollouts);
     // score_policy measured 86.5% (ddpg-fe/policy.bin), 89% (ddpg-fe/best.bin), 91%
-    // (ddpg-fe-geodesic, 60 s episodes), 91.5% (generalist) and 81.5% (generalist-shielded)
-    // success with at most 4% collisions on 200 FE scenarios (seed 2024, docs/generalist.md);
-    // these 40, from another stream and each policy's own training draw, leave room for
-    // sampling noise but not for a broken policy.
+    // (ddpg-fe-geodesic, 60 s episodes), 91.5% (generalist), 81.5% (generalist-shielded) and
+    // 88.5% (generalist-careful) success with at most 4% collisions on 200 FE scenarios (seed
+    // 2024, docs/generalist.md); these 40, from another stream and each policy's own training
+    // draw, leave room for sampling noise but not for a broken policy.
     assert!(success >= 0.7 && collision <= 0.1, "{}: success {success}, collision {collision}", path.display());
 }
 
