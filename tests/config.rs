@@ -114,7 +114,7 @@ fn planner_section_is_validated() {
 fn replay_memory_is_bounded() {
     let e = load_text("[lidar]\nbeams = 1024\n[agent]\nbuffer_capacity = 2000000\n");
     assert!(e.contains("agent.buffer_capacity") && e.contains("GiB"), "{e}");
-    // The replay buffer alone fits (200k rows of 3,000-odd inputs, about 4.8 GiB); with the
+    // The replay buffer alone fits (200k rows of 3,004 inputs, about 4.5 GiB); with the
     // imitation's record of as many rows beside it, it does not.
     let big = "[lidar]\nbeams = 1000\n[env]\nscan_stack = 3\n[agent]\nbuffer_capacity = 200000\n";
     assert_eq!(load_text(big), "", "the replay buffer alone fits");
