@@ -215,8 +215,8 @@ impl Validate for ExperimentConfig {
             ));
         }
         let obs_dim = self.obs_dim();
-        let replay_bytes = replay_bytes(self.agent.buffer_capacity, obs_dim, ACTION_DIM).unwrap_or(u64::MAX);
-        if replay_bytes > MAX_REPLAY_BYTES {
+        let replay = replay_bytes(self.agent.buffer_capacity, obs_dim, ACTION_DIM).unwrap_or(u64::MAX);
+        if replay > MAX_REPLAY_BYTES {
             return Err(FieldError::new(
                 "agent.buffer_capacity",
                 self.agent.buffer_capacity,
@@ -224,23 +224,22 @@ impl Validate for ExperimentConfig {
                     "with {} lidar beams and {} stacked scans the replay buffer would take {:.1} GiB, more than the {} GiB allowed: lower agent.buffer_capacity, lidar.beams or env.scan_stack",
                     self.lidar.beams,
                     self.env.scan_stack,
-                    replay_bytes as f64 / (1u64 << 30) as f64,
+                    replay as f64 / (1u64 << 30) as f64,
                     MAX_REPLAY_BYTES >> 30
                 ),
             ));
         }
         // The record of the shield's replacements is a second buffer of the same rows, allocated
         // beside the replay buffer and saved in the same checkpoint: both count.
-        let guide_bytes =
-            self.guide_capacity().map_or(Some(0), |c| crate::rl::replay::replay_bytes(c, obs_dim, ACTION_DIM));
-        let both = guide_bytes.and_then(|g| g.checked_add(replay_bytes)).unwrap_or(u64::MAX);
+        let guide = self.guide_capacity().unwrap_or(0);
+        let both = replay_bytes(guide, obs_dim, ACTION_DIM).and_then(|g| g.checked_add(replay)).unwrap_or(u64::MAX);
         if both > MAX_REPLAY_BYTES {
             return Err(FieldError::new(
                 "train.shield.imitation",
                 self.train.shield.imitation,
                 format!(
                     "imitation keeps {} of the shield's replacements beside the replay buffer, and the two would take {:.1} GiB, more than the {} GiB allowed: lower agent.buffer_capacity, lidar.beams or env.scan_stack, or set train.shield.imitation = 0",
-                    self.guide_capacity().unwrap_or(0),
+                    guide,
                     both as f64 / (1u64 << 30) as f64,
                     MAX_REPLAY_BYTES >> 30
                 ),
