@@ -264,7 +264,7 @@ fn shipped_policies_load_and_drive() {
     for file in ["generalist/best.bin", "generalist-shielded/best.bin", "generalist-careful/best.bin"] {
         shipped_policy_drives(&Path::new("checkpoints").join(file), 36);
     }
-    for (dir, penalty) in [("generalist-shielded", 1.0), ("generalist-careful", 3.0)] {
+    for (dir, penalty) in [("generalist-shielded", 1.0), ("generalist-careful", 5.0)] {
         let (_, cfg) = prm_ddpg::experiment::load_policy(&Path::new("checkpoints").join(dir).join("best.bin")).unwrap();
         assert_eq!((cfg.train.shield.envs, cfg.train.shield.penalty), (4, penalty), "{dir}");
     }
@@ -283,7 +283,7 @@ fn shipped_policy_drives(path: &Path, beams: usize) {
     let (success, collision, _) = outcome_rates(&rollouts);
     // score_policy measured 86.5% (ddpg-fe/policy.bin), 89% (ddpg-fe/best.bin), 91%
     // (ddpg-fe-geodesic, 60 s episodes), 91.5% (generalist), 81.5% (generalist-shielded) and
-    // 88.5% (generalist-careful) success with at most 4% collisions on 200 FE scenarios (seed
+    // 89% (generalist-careful) success with at most 4% collisions on 200 FE scenarios (seed
     // 2024, docs/generalist.md); these 40, from another stream and each policy's own training
     // draw, leave room for sampling noise but not for a broken policy.
     assert!(success >= 0.7 && collision <= 0.1, "{}: success {success}, collision {collision}", path.display());
