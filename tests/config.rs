@@ -84,6 +84,9 @@ fn bad_values_name_file_key_and_range() {
     assert!(e.contains("env.scan_stack_every = 51") && e.contains("at most 50"), "{e}");
     let e = load_text("[reward]\ngeodesic_margin = -0.1\n");
     assert!(e.contains("reward.geodesic_margin = -0.1"), "{e}");
+    let e = load_text("[drive]\nturn_in_place_deg = 60\nturn_in_place_exit_deg = 75\n");
+    assert!(e.contains("drive.turn_in_place_exit_deg = 75") && e.contains("drive.turn_in_place_deg (60)"), "{e}");
+    assert_eq!(load_text("[drive]\nturn_in_place_exit_deg = 45\n"), "");
     let e = load_text("[reward]\ngeodesic_margin_weight = 0.5\n");
     assert!(e.contains("reward.geodesic_margin_weight = 0.5"), "{e}");
 }

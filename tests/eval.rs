@@ -391,3 +391,31 @@ fn time_per_metre_lengthens_the_limit_of_long_cases() {
     let bad = write(dir.path(), "bad.toml", "[drive]\ntime_per_metre_s = -1.0\n");
     fails_with(&["eval", "--map", &map, "--methods", "prm", "--config", &bad], &["bad.toml", "drive.time_per_metre_s"]);
 }
+
+#[test]
+fn set_overrides_a_key_of_the_settings_and_refuses_what_eval_does_not_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = write(dir.path(), "room.toml", "width = 6.0\nheight = 4.0\nstart = [1.0, 2.0]\ngoal = [5.0, 2.0]\n");
+    let config = write(dir.path(), "long.toml", "[drive]\ntime_limit_s = 60.0\n");
+    let run = |name: &str, set: &[&str]| {
+        let out = dir.path().join(name);
+        let args = ["eval", "--map", &map, "--methods", "prm", "--runs", "1", "--no-figures", "--config", &config];
+        succeeds(&[&args[..], set, &["--out", out.to_str().unwrap()]].concat());
+        json(&out, "results.json")["records"][0].clone()
+    };
+    assert_eq!(run("file", &[])["outcome"], "success");
+    // The override wins over the file, as train's --set does.
+    let cut = run("cut", &["--set", "drive.time_limit_s=3"]);
+    assert_eq!((cut["outcome"].as_str(), cut["time_s"].as_f64()), (Some("timeout"), Some(3.0)), "{cut}");
+    let base = ["eval", "--map", &map, "--methods", "prm", "--runs", "1", "--no-figures"];
+    // The robot and lidar are the policy's: setting them would change nothing, so it is refused.
+    fails_with(&[&base[..], &["--set", "lidar.beams=24"]].concat(), &["--set lidar.beams=24", "[drive]", "policy"]);
+    fails_with(
+        &[&base[..], &["--set", "drive.turn_in_place_exit_deg=120"]].concat(),
+        &["drive.turn_in_place_exit_deg = 120", "drive.turn_in_place_deg (90)"],
+    );
+    fails_with(
+        &[&base[..], &["--set", "drive.turn_in_plac_deg=45"]].concat(),
+        &["turn_in_plac_deg", "turn_in_place_deg"],
+    );
+}

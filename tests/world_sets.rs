@@ -148,7 +148,7 @@ fn route_episodes_give_the_policy_the_waypoints_eval_s_follower_gives() {
     .unwrap();
     // Eval's follower with the same limits, never turning in place (training does not).
     let limits =
-        DriveLimits { goal_tolerance: 0.2, time_limit_s: 60.0, turn_in_place_deg: 180.0, time_per_metre_s: 0.0 };
+        DriveLimits { goal_tolerance: 0.2, time_limit_s: 60.0, turn_in_place_deg: 180.0, ..DriveLimits::default() };
     let (mut results, mut finished) = (Vec::new(), Vec::new());
     let (mut compared, mut switched) = (0, 0);
     for _ in 0..40 {

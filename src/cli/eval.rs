@@ -78,6 +78,10 @@ pub struct EvalArgs {
     /// the policy.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Override one key of those sections of --config (or of the defaults), repeatable:
+    /// `--set drive.turn_in_place_exit_deg=45`. Values are TOML; checked like the file.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// Output directory (default: eval/<map name>, reduced to letters, digits, - and _).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -105,6 +109,28 @@ const MAX_FAILURE_PANELS: usize = 300;
 /// Range of `--radius`, metres (the robot config's own range).
 const MIN_RADIUS: f64 = 1e-3;
 const MAX_RADIUS: f64 = 10.0;
+
+/// The sections of the settings file `eval` reads; the rest comes from the policy.
+const EVAL_SECTIONS: [&str; 7] = ["scenario", "planner", "nav", "drive", "pursuit", "dwa", "shield"];
+
+/// `settings` with `--set` applied. A key outside [`EVAL_SECTIONS`] is refused, not ignored:
+/// the robot, lidar and observation are the policy's, and a `--set lidar.beams=24` that
+/// changed nothing would be silent garbage.
+fn apply_eval_overrides(
+    settings: &ExperimentConfig,
+    set: &[String],
+    config: Option<&std::path::Path>,
+) -> Result<ExperimentConfig> {
+    let overrides: Vec<crate::config::Override> = set.iter().map(|s| s.parse()).collect::<Result<_>>()?;
+    if let Some(o) = overrides.iter().find(|o| !EVAL_SECTIONS.contains(&o.key.split('.').next().unwrap_or(""))) {
+        return Err(Error::Usage(format!(
+            "--set {o}: eval reads only [{}] from its settings (the robot, lidar and observation are the policy's): set a key of those",
+            EVAL_SECTIONS.join("], [")
+        )));
+    }
+    let file = config.unwrap_or(std::path::Path::new("the built-in defaults"));
+    crate::config::apply_overrides(settings, &overrides, file)
+}
 
 /// `eval --suite`: every map of the suite, one table, files first, then the table.
 fn run_suite(
@@ -221,6 +247,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         Some(path) => super::load_config(path)?,
         None => ExperimentConfig::default(),
     };
+    let settings = apply_eval_overrides(&settings, &args.set, args.config.as_deref())?;
     // The policy keeps its robot, lidar and observation; how it is driven and compared comes
     // from the settings file (or the defaults), and so does how random cases are drawn: every
     // policy meets the same cases whatever scenarios it trained on.

@@ -289,6 +289,8 @@ pub fn drive_waypoints_replanning<C: LocalController + ?Sized>(
     });
     env.reset(start, wps[k]);
     let (mut turn_steps, mut replans) = (0, 0);
+    // Whether the last step turned in place (`drive.turn_in_place_exit_deg` holds a turn).
+    let mut turning = false;
     // Closest the robot came to its current waypoint, and the step it last came closer.
     let (mut closest, mut since) = ((wps[k] - start.position()).norm(), 0usize);
     let start_free = env.world().is_free(&start.position(), radius);
@@ -327,7 +329,8 @@ pub fn drive_waypoints_replanning<C: LocalController + ?Sized>(
         let to = wps[k] - here;
         let off = wrap_angle(to.y.atan2(to.x) - pose.theta);
         // Asked each step: a shield that hands over to DWA changes its answer mid-drive.
-        let action = if controller.turns_in_place() && limits.turns_in_place(off) {
+        turning = controller.turns_in_place() && limits.keeps_turning(off, turning);
+        let action = if turning {
             // Zero speed (the action's -1) and the full turn rate toward the waypoint.
             turn_steps += 1;
             [-1.0, if off > 0.0 { 1.0 } else { -1.0 }]
@@ -351,8 +354,13 @@ mod tests {
     use super::*;
 
     /// The default drive limits.
-    const LIMITS: DriveLimits =
-        DriveLimits { goal_tolerance: 0.2, time_limit_s: 300.0, turn_in_place_deg: 90.0, time_per_metre_s: 0.0 };
+    const LIMITS: DriveLimits = DriveLimits {
+        goal_tolerance: 0.2,
+        time_limit_s: 300.0,
+        turn_in_place_deg: 90.0,
+        turn_in_place_exit_deg: None,
+        time_per_metre_s: 0.0,
+    };
     use crate::env::{EnvConfig, RewardConfig};
     use crate::sim::lidar::{Lidar, LidarConfig};
     use crate::sim::robot::{DiffDrive, RobotConfig};
@@ -584,6 +592,32 @@ mod tests {
         .unwrap();
         assert_eq!(out.turn_steps, 0);
         assert!(out.drive.length > 0.2);
+    }
+
+    #[test]
+    fn a_held_turn_ends_the_standoff_with_a_policy_that_turns_back() {
+        // A reluctant policy: it drives at a waypoint within 60 degrees and otherwise stands
+        // and turns away from it, as a careful policy in front of a wall does. At 90 degrees
+        // the follower turns it one step and it turns back the next, and it never leaves.
+        let reluctant = |obs: &[f32]| {
+            let angle = obs[obs.len() - 3];
+            if angle.abs() < 1.0 / 3.0 { steer(obs) } else { Ok([-1.0, -angle.signum()]) }
+        };
+        let world = open();
+        let wps = [Point::new(2.0, 5.0)];
+        let start = Pose::new(5.0, 5.0, 0.0);
+        let cfg = NavConfig::default();
+        let lim = DriveLimits { time_limit_s: 30.0, ..DriveLimits::default() };
+        let out = drive_waypoints(&mut env_on(&world), &world, &wps, start, &cfg, &lim, reluctant).unwrap();
+        assert_eq!(out.drive.outcome, Outcome::TimedOut);
+        assert!(out.drive.length < 1e-9, "{}", out.drive.length);
+        // Held until 45 degrees off, the turn hands the policy a waypoint it drives to.
+        let held = DriveLimits { turn_in_place_exit_deg: Some(45.0), ..lim };
+        let out = drive_waypoints(&mut env_on(&world), &world, &wps, start, &cfg, &held, reluctant).unwrap();
+        assert_eq!(out.drive.outcome, Outcome::Arrived);
+        // One turn from 180 to 45 degrees off at 1 rad/s, 0.1 s a step.
+        let expected = ((180.0f64 - 45.0).to_radians() / 0.1).ceil() as usize;
+        assert!(out.turn_steps.abs_diff(expected) <= 1, "{} vs {expected}", out.turn_steps);
     }
 
     #[test]

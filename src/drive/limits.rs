@@ -29,6 +29,16 @@ pub struct DriveLimits {
     /// robot into obstacles beside a start that faces away from the path. Every method gets
     /// the same rule, so none gets help the others lack. Range 0 to 180.
     pub turn_in_place_deg: Real,
+    /// Once a waypoint follower turns the robot in place, it keeps turning until its waypoint
+    /// lies within this many degrees of the heading (default: none, the same angle as
+    /// `turn_in_place_deg`, which is how every table before it was measured). Without a gap a
+    /// policy that turns back from a waypoint just past `turn_in_place_deg` (a careful one
+    /// facing a wall, say) is turned one step and turns back the next, and stands there until
+    /// the time runs out. Only the waypoint follower holds the turn; pure pursuit, which turns
+    /// toward its target by itself, uses `turn_in_place_deg` alone. Range 0 to
+    /// `turn_in_place_deg`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub turn_in_place_exit_deg: Option<Real>,
     /// Seconds per metre of a case's shortest path that `eval` allows when that is more than
     /// `time_limit_s` (default 0: the fixed limit alone). A fixed 300 s is too short for a
     /// long maze route: at 0.3 m/s no method finishes a 90 m one. With 10 a case gets the
@@ -40,7 +50,13 @@ pub struct DriveLimits {
 
 impl Default for DriveLimits {
     fn default() -> Self {
-        Self { goal_tolerance: 0.2, time_limit_s: 300.0, turn_in_place_deg: 90.0, time_per_metre_s: 0.0 }
+        Self {
+            goal_tolerance: 0.2,
+            time_limit_s: 300.0,
+            turn_in_place_deg: 90.0,
+            turn_in_place_exit_deg: None,
+            time_per_metre_s: 0.0,
+        }
     }
 }
 
@@ -49,6 +65,12 @@ impl Validate for DriveLimits {
         validate::in_range("drive.goal_tolerance", self.goal_tolerance, 1e-3, 100.0)?;
         validate::in_range("drive.time_limit_s", self.time_limit_s, 0.1, 100_000.0)?;
         validate::in_range("drive.turn_in_place_deg", self.turn_in_place_deg, 0.0, 180.0)?;
+        if let Some(exit) = self.turn_in_place_exit_deg
+            && !(exit.is_finite() && (0.0..=self.turn_in_place_deg).contains(&exit))
+        {
+            let hint = format!("must be between 0 and drive.turn_in_place_deg ({})", self.turn_in_place_deg);
+            return Err(FieldError::new("drive.turn_in_place_exit_deg", exit, hint));
+        }
         validate::in_range("drive.time_per_metre_s", self.time_per_metre_s, 0.0, 1_000.0)?;
         Ok(())
     }
@@ -74,5 +96,15 @@ impl DriveLimits {
     /// Whether a controller whose target lies `off` radians off the heading turns in place.
     pub fn turns_in_place(&self, off: Real) -> bool {
         self.turn_in_place_deg < 180.0 && off.abs() > self.turn_in_place_deg.to_radians()
+    }
+
+    /// Whether a follower that was turning in place (`turning`) or not turns in place now,
+    /// its target `off` radians off the heading: a turn begins past `turn_in_place_deg` and,
+    /// once begun, ends within `turn_in_place_exit_deg`.
+    pub fn keeps_turning(&self, off: Real, turning: bool) -> bool {
+        match (turning, self.turn_in_place_exit_deg) {
+            (true, Some(exit)) if self.turn_in_place_deg < 180.0 => off.abs() > exit.to_radians(),
+            _ => self.turns_in_place(off),
+        }
     }
 }
