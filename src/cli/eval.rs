@@ -1,7 +1,7 @@
 //! `prm-ddpg eval`: run PRM-DDPG, PRM and RRT with pure pursuit, and the policy alone on a
 //! map's query (or on random scenarios), print the table and write it with the figures.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use clap::Args;
@@ -110,7 +110,8 @@ const MAX_FAILURE_PANELS: usize = 300;
 const MIN_RADIUS: f64 = 1e-3;
 const MAX_RADIUS: f64 = 10.0;
 
-/// The sections of the settings file `eval` reads; the rest comes from the policy.
+/// The sections of the settings file `eval` reads; the rest comes from the policy. The same
+/// sections `run` copies from the settings into the policy's config: the two go together.
 const EVAL_SECTIONS: [&str; 7] = ["scenario", "planner", "nav", "drive", "pursuit", "dwa", "shield"];
 
 /// `settings` with `--set` applied. A key outside [`EVAL_SECTIONS`] is refused, not ignored:
@@ -119,7 +120,7 @@ const EVAL_SECTIONS: [&str; 7] = ["scenario", "planner", "nav", "drive", "pursui
 fn apply_eval_overrides(
     settings: &ExperimentConfig,
     set: &[String],
-    config: Option<&std::path::Path>,
+    config: Option<&Path>,
 ) -> Result<ExperimentConfig> {
     let overrides: Vec<crate::config::Override> = set.iter().map(|s| s.parse()).collect::<Result<_>>()?;
     if let Some(o) = overrides.iter().find(|o| !EVAL_SECTIONS.contains(&o.key.split('.').next().unwrap_or(""))) {
@@ -128,7 +129,7 @@ fn apply_eval_overrides(
             EVAL_SECTIONS.join("], [")
         )));
     }
-    let file = config.unwrap_or(std::path::Path::new("the built-in defaults"));
+    let file = config.unwrap_or(Path::new("the built-in defaults"));
     crate::config::apply_overrides(settings, &overrides, file)
 }
 
@@ -250,7 +251,8 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let settings = apply_eval_overrides(&settings, &args.set, args.config.as_deref())?;
     // The policy keeps its robot, lidar and observation; how it is driven and compared comes
     // from the settings file (or the defaults), and so does how random cases are drawn: every
-    // policy meets the same cases whatever scenarios it trained on.
+    // policy meets the same cases whatever scenarios it trained on. These are the sections of
+    // EVAL_SECTIONS, the ones `--set` may change.
     cfg.scenario = settings.scenario;
     // How training drew its maps means nothing here, and it is checked against the scenario
     // order just replaced: a policy trained with map.files_share would be refused.
