@@ -110,9 +110,26 @@ const MAX_FAILURE_PANELS: usize = 300;
 const MIN_RADIUS: f64 = 1e-3;
 const MAX_RADIUS: f64 = 10.0;
 
-/// The sections of the settings file `eval` reads; the rest comes from the policy. The same
-/// sections `run` copies from the settings into the policy's config: the two go together.
+/// The sections of the settings file `eval` reads; the rest comes from the policy. Exactly the
+/// sections [`take_eval_sections`] copies (a test holds the two together).
 const EVAL_SECTIONS: [&str; 7] = ["scenario", "planner", "nav", "drive", "pursuit", "dwa", "shield"];
+
+/// Puts the [`EVAL_SECTIONS`] of `settings` into the policy's `cfg`. The policy keeps its robot,
+/// lidar and observation; how it is driven and compared comes from the settings file (or the
+/// defaults), and so does how random cases are drawn: every policy meets the same cases
+/// whatever scenarios it trained on.
+fn take_eval_sections(cfg: &mut ExperimentConfig, settings: ExperimentConfig) {
+    cfg.scenario = settings.scenario;
+    // How training drew its maps means nothing here, and it is checked against the scenario
+    // order just replaced: a policy trained with map.files_share would be refused.
+    cfg.map.files_share = None;
+    cfg.planner = settings.planner;
+    cfg.nav = settings.nav;
+    cfg.drive = settings.drive;
+    cfg.pursuit = settings.pursuit;
+    cfg.dwa = settings.dwa;
+    cfg.shield = settings.shield;
+}
 
 /// `settings` with `--set` applied. A key outside [`EVAL_SECTIONS`] is refused, not ignored:
 /// the robot, lidar and observation are the policy's, and a `--set lidar.beams=24` that
@@ -249,20 +266,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         None => ExperimentConfig::default(),
     };
     let settings = apply_eval_overrides(&settings, &args.set, args.config.as_deref())?;
-    // The policy keeps its robot, lidar and observation; how it is driven and compared comes
-    // from the settings file (or the defaults), and so does how random cases are drawn: every
-    // policy meets the same cases whatever scenarios it trained on. These are the sections of
-    // EVAL_SECTIONS, the ones `--set` may change.
-    cfg.scenario = settings.scenario;
-    // How training drew its maps means nothing here, and it is checked against the scenario
-    // order just replaced: a policy trained with map.files_share would be refused.
-    cfg.map.files_share = None;
-    cfg.planner = settings.planner;
-    cfg.nav = settings.nav;
-    cfg.drive = settings.drive;
-    cfg.pursuit = settings.pursuit;
-    cfg.dwa = settings.dwa;
-    cfg.shield = settings.shield;
+    take_eval_sections(&mut cfg, settings);
     let trained_radius = cfg.robot.radius;
     if let Some(r) = args.radius {
         if !(r.is_finite() && (MIN_RADIUS..=MAX_RADIUS).contains(&r)) {
@@ -338,7 +342,46 @@ pub fn run(args: EvalArgs) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::slug;
+    use super::{EVAL_SECTIONS, ExperimentConfig, apply_eval_overrides, slug, take_eval_sections};
+
+    /// `--set` may change exactly what `run` takes from the settings: every section of
+    /// EVAL_SECTIONS is copied into the policy's config, and no other section is.
+    #[test]
+    fn the_sections_set_may_change_are_the_ones_taken_from_the_settings() {
+        // One key a section, each away from its default, so a section left uncopied shows.
+        let keys = [
+            "scenario.unseen=2",
+            "planner.margin=0.1",
+            "nav.switch_radius=0.4",
+            "drive.goal_tolerance=0.3",
+            "pursuit.lookahead=0.6",
+            "dwa.horizon_s=2.5",
+            "shield.inflation=0.04",
+        ];
+        let set: Vec<String> = keys.iter().map(|k| k.to_string()).collect();
+        let sections: Vec<&str> = keys.iter().filter_map(|k| k.split('.').next()).collect();
+        assert_eq!(sections, EVAL_SECTIONS, "one key of every section --set may change");
+        let settings = apply_eval_overrides(&ExperimentConfig::default(), &set, None).expect("valid keys");
+        let mut policy = ExperimentConfig::default();
+        policy.robot.radius = 0.3;
+        policy.lidar.beams = 36;
+        policy.env.max_steps += 1;
+        let mut cfg = policy.clone();
+        take_eval_sections(&mut cfg, settings.clone());
+        let table = |c: &ExperimentConfig| match toml::Value::try_from(c) {
+            Ok(toml::Value::Table(t)) => t,
+            other => panic!("a config writes as a TOML table: {other:?}"),
+        };
+        let (cfg, settings, policy) = (table(&cfg), table(&settings), table(&policy));
+        for (name, value) in &cfg {
+            if EVAL_SECTIONS.contains(&name.as_str()) {
+                assert_ne!(settings[name], policy[name], "[{name}] was set away from the policy's");
+                assert_eq!(*value, settings[name], "[{name}] comes from the settings");
+            } else {
+                assert_eq!(*value, policy[name], "[{name}] stays the policy's");
+            }
+        }
+    }
 
     #[test]
     fn map_names_become_one_safe_path_component() {
