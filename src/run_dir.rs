@@ -20,6 +20,16 @@ pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
 /// The best policy of a run by periodic evaluation: the agent's parts and the config, no
 /// replay buffer or trainer state.
 pub const BEST_FILE: &str = "best.bin";
+/// With `train.keep_policies`, the folder of every periodically evaluated policy of a run,
+/// one [`kept_policy_file`] a step.
+pub const POLICIES_DIR: &str = "policies";
+
+/// The name in [`POLICIES_DIR`] of the policy evaluated at `step`, zero-padded so the names
+/// sort by step.
+pub fn kept_policy_file(step: u64) -> String {
+    format!("step-{step:010}.bin")
+}
+
 /// A shipped end-of-run policy (written by `examples/export_policy.rs`).
 pub const POLICY_FILE: &str = "policy.bin";
 /// The end-of-run evaluation of a run, JSON.

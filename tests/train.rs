@@ -13,7 +13,7 @@ use rand::{Rng, SeedableRng};
 
 mod common;
 
-use common::{assert_same_parts, experiment, parts};
+use common::{assert_same_parts, bundle_parts, experiment, parts};
 
 /// The shared small experiment with this file's settings.
 fn small() -> String {
@@ -75,6 +75,57 @@ fn resume_continues_bit_for_bit_and_runs_reproduce() {
     })
     .unwrap();
     assert_ne!(actor(&pa), actor(&parts(&e)));
+}
+
+/// `train.keep_policies` keeps the policy of every periodic evaluation: one file a step, the
+/// one `best.bin` holds among them byte for byte, each loading at its own step; the run is the
+/// same as without the key, and a resumed run keeps the same policies.
+#[test]
+fn kept_policies_are_every_evaluated_policy_and_change_nothing_else() {
+    use prm_ddpg::run_dir::{POLICIES_DIR, kept_policy_file};
+    let dir = tempfile::tempdir().unwrap();
+    let body = common::small_experiment(&["train.eval_interval = 300", "train.eval_scenarios = 8"]);
+    let cfg = experiment(dir.path(), &body);
+    let (plain, kept, resumed) = (dir.path().join("plain"), dir.path().join("kept"), dir.path().join("resumed"));
+    run(&cfg, &plain, false, |_| {}).unwrap();
+    let summary = run(&cfg, &kept, false, |c| c.train.keep_policies = true).unwrap();
+    assert!(!plain.join(POLICIES_DIR).exists(), "kept only when asked");
+    assert_same_parts(&plain, &kept);
+    let mut names: Vec<String> = std::fs::read_dir(kept.join(POLICIES_DIR))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    let steps = [300u64, 600, 900, 1200];
+    assert_eq!(names, steps.map(kept_policy_file).to_vec());
+    let best = summary.best_eval.expect("periodic evaluations ran").step;
+    assert_eq!(
+        std::fs::read(kept.join("best.bin")).unwrap(),
+        std::fs::read(kept.join(POLICIES_DIR).join(kept_policy_file(best))).unwrap(),
+        "best.bin is the policy evaluated at step {best}"
+    );
+    for step in steps {
+        let (_, _, at) =
+            prm_ddpg::experiment::load_policy_at(&kept.join(POLICIES_DIR).join(kept_policy_file(step))).unwrap();
+        assert_eq!(at, Some(step));
+    }
+    let actor = |step: u64| {
+        bundle_parts(&kept.join(POLICIES_DIR).join(kept_policy_file(step))).into_iter().find(|p| p.0 == "agent.actor")
+    };
+    assert_ne!(actor(300), actor(1200), "each file holds the policy of its own step");
+    run(&cfg, &resumed, false, |c| {
+        c.train.keep_policies = true;
+        c.train.max_steps = 600;
+    })
+    .unwrap();
+    run(&cfg, &resumed, true, |c| c.train.keep_policies = true).unwrap();
+    for step in steps {
+        let name = kept_policy_file(step);
+        assert!(
+            bundle_parts(&kept.join(POLICIES_DIR).join(&name)) == bundle_parts(&resumed.join(POLICIES_DIR).join(&name)),
+            "{name} differs between the straight run and the resumed one"
+        );
+    }
 }
 
 /// Episodes of a run's `episodes.csv` that ended in a collision.

@@ -38,6 +38,11 @@ pub struct TrainConfig {
     pub checkpoint_interval: u64,
     /// Store the replay buffer in checkpoints (needed for an exact resume; large).
     pub save_replay: bool,
+    /// Also keep the policy of every periodic evaluation, as `policies/step-NNNNNNNNNN.bin`
+    /// (default false): `best.bin` is picked by the run's own validation, and a policy for
+    /// another use (PRM-DDPG with replanning and unseen obstacles) may be better picked among
+    /// these with `eval` on that use's validation cases.
+    pub keep_policies: bool,
     /// Episodes in the moving window for mean reward and success rate.
     pub window: usize,
     /// Stop once the window's mean episode reward reaches this (MATLAB's AverageReward).
@@ -67,6 +72,7 @@ impl Default for TrainConfig {
             eval_route_share: 0.0,
             checkpoint_interval: 50_000,
             save_replay: true,
+            keep_policies: false,
             window: 50,
             stop_mean_reward: None,
             stop_success_rate: None,

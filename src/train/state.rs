@@ -25,7 +25,7 @@ use crate::rl::noise::{ActionNoise, NoiseState};
 use crate::rl::replay::ReplayBuffer;
 use crate::rl::{ACTION_DIM, AgentConfig, Algorithm, Learner, Priorities};
 use crate::rng::{self, StreamRng};
-use crate::run_dir::{BEST_FILE, CHECKPOINT_FILE, CONFIG_FILE, LOGS};
+use crate::run_dir::{BEST_FILE, CHECKPOINT_FILE, CONFIG_FILE, LOGS, POLICIES_DIR, kept_policy_file};
 use crate::sim::lidar::Lidar;
 use crate::sim::robot::DiffDrive;
 use crate::sim::world::World;
@@ -176,6 +176,27 @@ pub(super) fn read_replay(
         }
     };
     Ok((replay, priorities))
+}
+
+/// Writes the policy just evaluated (`e`): to [`BEST_FILE`] when it is the best so far, and
+/// with `train.keep_policies` to [`POLICIES_DIR`] as well, whatever it scored. A resumed run
+/// evaluates again at the same steps past its checkpoint and writes the same bytes.
+pub(super) fn write_evaluated(
+    agent: &Learner,
+    cfg: &ExperimentConfig,
+    out: &Path,
+    e: &EvalPoint,
+    best: bool,
+) -> Result<()> {
+    if best {
+        write_policy(agent, cfg, e, &out.join(BEST_FILE))?;
+    }
+    if cfg.train.keep_policies {
+        let dir = out.join(POLICIES_DIR);
+        std::fs::create_dir_all(&dir).map_err(|err| Error::io(&dir, "cannot create the kept policies' folder", err))?;
+        write_policy(agent, cfg, e, &dir.join(kept_policy_file(e.step)))?;
+    }
+    Ok(())
 }
 
 /// Adds the replay buffer (and any priorities) to a checkpoint, unless `save_replay` is off.
@@ -491,9 +512,8 @@ impl Trainer {
         let better = self.state.best_eval.is_none_or(|b| (e.success, -e.collision) > (b.success, -b.collision));
         if better {
             self.state.best_eval = Some(e);
-            write_policy(&self.agent, &self.cfg, &e, &self.out.join(BEST_FILE))?;
         }
-        Ok(())
+        write_evaluated(&self.agent, &self.cfg, &self.out, &e, better)
     }
 
     pub(super) fn window_mean(&self) -> (f64, f64) {

@@ -133,7 +133,12 @@ pub fn write(dir: &Path, name: &str, text: &str) -> String {
 /// Every part of the checkpoint in `dir` but the config copy (whose stopping keys differ
 /// between a straight run and a resumed one), sorted by name.
 pub fn parts(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let b = prm_ddpg::io::Bundle::read(&dir.join("checkpoint.bin")).unwrap();
+    bundle_parts(&dir.join("checkpoint.bin"))
+}
+
+/// Every part of the checkpoint or policy `file` but the config copy, sorted by name.
+pub fn bundle_parts(file: &Path) -> Vec<(String, Vec<u8>)> {
+    let b = prm_ddpg::io::Bundle::read(file).unwrap();
     let mut names: Vec<String> = b.names().into_iter().map(String::from).filter(|n| n != "train.config").collect();
     names.sort();
     names.into_iter().map(|n| (n.clone(), b.get(&n).unwrap().to_vec())).collect()
