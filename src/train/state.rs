@@ -180,7 +180,8 @@ pub(super) fn read_replay(
 
 /// Writes the policy just evaluated (`e`): to [`BEST_FILE`] when it is the best so far, and
 /// with `train.keep_policies` to [`POLICIES_DIR`] as well, whatever it scored. A resumed run
-/// evaluates again at the same steps past its checkpoint and writes the same bytes.
+/// evaluates again at the same steps past its checkpoint and writes the same policies (only
+/// the config copy in each file carries the resumed run's stopping keys).
 pub(super) fn write_evaluated(
     agent: &Learner,
     cfg: &ExperimentConfig,
