@@ -19,7 +19,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::logs::{Interval, Logs, truncate_logs};
-use super::state::{add_replay, check_resumable, read_replay, stopped_at, write_evaluated};
+use super::state::{add_replay, check_resumable, read_replay, record_evaluation, stopped_at};
 use super::{StopReason, TrainSummary, crossed, progress_bar};
 use crate::config::ExperimentConfig;
 use crate::env::grid_task::{GRID_ACTIONS, GridEnv, GridEpisode, GridMap};
@@ -397,12 +397,8 @@ impl GridTrainer {
     }
 
     fn record_eval(&mut self, e: EvalPoint) -> Result<()> {
-        self.state.last_eval = Some(e);
-        let better = self.state.best_eval.is_none_or(|b| (e.success, -e.collision) > (b.success, -b.collision));
-        if better {
-            self.state.best_eval = Some(e);
-        }
-        write_evaluated(&self.agent, &self.cfg, &self.out, &e, better)
+        let s = &mut self.state;
+        record_evaluation(&mut s.last_eval, &mut s.best_eval, &self.agent, &self.cfg, &self.out, e)
     }
 
     fn run(&mut self, quiet: bool, stop: Option<&AtomicBool>) -> Result<TrainSummary> {

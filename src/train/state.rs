@@ -178,24 +178,30 @@ pub(super) fn read_replay(
     Ok((replay, priorities))
 }
 
-/// Writes the policy just evaluated (`e`): to [`BEST_FILE`] when it is the best so far, and
-/// with `train.keep_policies` to [`POLICIES_DIR`] as well, whatever it scored. A resumed run
-/// evaluates again at the same steps past its checkpoint and writes the same policies (only
-/// the config copy in each file carries the resumed run's stopping keys).
-pub(super) fn write_evaluated(
+/// Remembers evaluation `e` as the last (`last_eval`) and, when it beats `best_eval` (more
+/// successes, then fewer collisions), as the best, and writes its policy: to [`BEST_FILE`]
+/// when it is the best so far, and with `train.keep_policies` to [`POLICIES_DIR`] as well,
+/// whatever it scored. Both trainers (navigation and grid) record through this. A resumed
+/// run evaluates again at the same steps past its checkpoint and writes the same policies
+/// (only the config copy in each file carries the resumed run's stopping keys).
+pub(super) fn record_evaluation(
+    last_eval: &mut Option<EvalPoint>,
+    best_eval: &mut Option<EvalPoint>,
     agent: &Learner,
     cfg: &ExperimentConfig,
     out: &Path,
-    e: &EvalPoint,
-    best: bool,
+    e: EvalPoint,
 ) -> Result<()> {
+    *last_eval = Some(e);
+    let best = best_eval.is_none_or(|b| (e.success, -e.collision) > (b.success, -b.collision));
     if best {
-        write_policy(agent, cfg, e, &out.join(BEST_FILE))?;
+        *best_eval = Some(e);
+        write_policy(agent, cfg, &e, &out.join(BEST_FILE))?;
     }
     if cfg.train.keep_policies {
         let dir = out.join(POLICIES_DIR);
         std::fs::create_dir_all(&dir).map_err(|err| Error::io(&dir, "cannot create the kept policies' folder", err))?;
-        write_policy(agent, cfg, e, &dir.join(kept_policy_file(e.step)))?;
+        write_policy(agent, cfg, &e, &dir.join(kept_policy_file(e.step)))?;
     }
     Ok(())
 }
@@ -506,15 +512,10 @@ impl Trainer {
         stopped_at(&self.out, self.state.steps, e)
     }
 
-    /// Remembers an evaluation and writes [`BEST_FILE`] when it beats the best so far (more
-    /// successes, then fewer collisions).
+    /// Remembers an evaluation and writes its policy ([`record_evaluation`]).
     pub(super) fn record_eval(&mut self, e: EvalPoint) -> Result<()> {
-        self.state.last_eval = Some(e);
-        let better = self.state.best_eval.is_none_or(|b| (e.success, -e.collision) > (b.success, -b.collision));
-        if better {
-            self.state.best_eval = Some(e);
-        }
-        write_evaluated(&self.agent, &self.cfg, &self.out, &e, better)
+        let s = &mut self.state;
+        record_evaluation(&mut s.last_eval, &mut s.best_eval, &self.agent, &self.cfg, &self.out, e)
     }
 
     pub(super) fn window_mean(&self) -> (f64, f64) {
