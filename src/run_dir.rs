@@ -76,3 +76,19 @@ pub const EVAL_LOG: LogFile =
 
 /// Every log of a run, in the order `train` opens them.
 pub const LOGS: [LogFile; 3] = [EPISODES_LOG, TRAIN_LOG, EVAL_LOG];
+/// With `[train.pick]`: one row per periodic evaluation, map and unseen count, the pick's
+/// figures (success, collision and time-out rates of its method over `runs` cases).
+pub const PICK_LOG: LogFile = LogFile {
+    name: "pick.csv",
+    columns: &["step", "map", "unseen", "runs", "success", "collision", "timeout"],
+    step_column: 0,
+};
+
+/// The logs of a run: [`LOGS`], and [`PICK_LOG`] when it has `[train.pick]`.
+pub fn run_logs(pick: bool) -> Vec<LogFile> {
+    let mut logs = LOGS.to_vec();
+    if pick {
+        logs.push(PICK_LOG);
+    }
+    logs
+}

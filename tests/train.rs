@@ -388,3 +388,124 @@ fn the_tensorboard_event_file_holds_the_csv_values() {
     let episodes = std::fs::read_to_string(out.join("episodes.csv")).unwrap().lines().count() - 1;
     assert_eq!(tagged("rollout/ep_rew_mean").len(), episodes);
 }
+
+/// SMALL with `[train.pick]` on its own map: six cases a set, with 0 and 1 unseen obstacles,
+/// driven as `eval --methods prm-ddpg --set drive.turn_in_place_exit_deg=45` drives them.
+fn picked() -> String {
+    common::small_experiment(&["train.eval_interval = 300", "train.eval_scenarios = 8"])
+        + "[train.pick]\nmaps = [\"open.toml\"]\nscenarios = 6\nunseen = [0, 1]\nmin_distance = 2.0\n\
+           set = [\"drive.turn_in_place_exit_deg=45\"]\n"
+}
+
+/// The pick's rows of `pick.csv` in `dir`: (step, map, unseen, runs, success, collision).
+fn pick_rows(dir: &Path) -> Vec<(u64, String, usize, usize, f64, f64)> {
+    let text = std::fs::read_to_string(dir.join("pick.csv")).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("step,map,unseen,runs,success,collision,timeout"));
+    lines
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (
+                c[0].parse().unwrap(),
+                c[1].to_string(),
+                c[2].parse().unwrap(),
+                c[3].parse().unwrap(),
+                c[4].parse().unwrap(),
+                c[5].parse().unwrap(),
+            )
+        })
+        .collect()
+}
+
+/// `[train.pick]` keeps as `best.bin` the evaluated policy that drives best as `eval` runs it:
+/// the step with the most arrivals over the pick's cases (then the fewest collisions), whose
+/// figures `eval`'s own evaluator measures again from `best.bin`. Training is untouched (the
+/// same weights, logs and evaluation set as without the pick), and a resumed run picks the
+/// same policy.
+#[test]
+fn the_pick_keeps_the_policy_that_drives_best_as_eval_runs_it_and_changes_no_training() {
+    use prm_ddpg::config::{apply_eval_overrides, take_eval_sections};
+    use prm_ddpg::eval::{EvalPlan, Evaluator, Method};
+    let dir = tempfile::tempdir().unwrap();
+    let cfg_path = experiment(dir.path(), &picked());
+    let (plain, pick, resumed) = (dir.path().join("plain"), dir.path().join("pick"), dir.path().join("resumed"));
+    run(&cfg_path, &plain, false, |c| c.train.pick.maps.clear()).unwrap();
+    let summary = run(&cfg_path, &pick, false, |_| {}).unwrap();
+    assert!(!plain.join("pick.csv").exists(), "pick.csv only with [train.pick]");
+    let without_state = |d: &Path| parts(d).into_iter().filter(|p| p.0 != "train.state").collect::<Vec<_>>();
+    assert!(without_state(&plain) == without_state(&pick), "the pick changed what was trained");
+    for log in ["episodes.csv", "eval.csv"] {
+        let read = |d: &Path| std::fs::read_to_string(d.join(log)).unwrap();
+        assert_eq!(read(&plain), read(&pick), "{log}");
+    }
+    // Two rows (0 and 1 unseen) for each of the four evaluations.
+    let rows = pick_rows(&pick);
+    let steps: Vec<u64> = rows.iter().map(|r| r.0).collect();
+    assert_eq!(steps, [300, 300, 600, 600, 900, 900, 1200, 1200]);
+    assert!(rows.iter().all(|r| r.1 == "open" && r.3 == 6), "{rows:?}");
+    assert_eq!(rows.iter().map(|r| r.2).collect::<Vec<_>>(), [0, 1, 0, 1, 0, 1, 0, 1]);
+    // The best step by the rows alone: most arrivals, then fewest collisions, the first of ties.
+    let pooled: Vec<(u64, f64, f64)> =
+        rows.chunks(2).map(|c| (c[0].0, (c[0].4 + c[1].4) / 2.0, (c[0].5 + c[1].5) / 2.0)).collect();
+    let mut want = pooled[0];
+    for p in &pooled[1..] {
+        if (p.1, -p.2) > (want.1, -want.2) {
+            want = *p;
+        }
+    }
+    let best = summary.best_eval.expect("periodic evaluations ran");
+    assert_eq!(best.step, want.0, "pooled pick figures by step: {pooled:?}");
+    assert!((best.success - want.1).abs() < 1e-3 && (best.collision - want.2).abs() < 1e-3, "{best:?} {want:?}");
+    let (agent, policy_cfg, at) = prm_ddpg::experiment::load_policy_at(&pick.join("best.bin")).unwrap();
+    assert_eq!(at, Some(best.step));
+    // eval's evaluator, set up as `eval --set drive.turn_in_place_exit_deg=45` sets it up,
+    // measures best.bin as the pick did at its step.
+    let settings =
+        apply_eval_overrides(&ExperimentConfig::default(), &["drive.turn_in_place_exit_deg=45".into()], None, "--set")
+            .unwrap();
+    let mut judged = policy_cfg;
+    take_eval_sections(&mut judged, settings);
+    let open = Arc::new(prm_ddpg::sim::maps::load_map(&dir.path().join("open.toml")).unwrap().world);
+    let evaluator = Evaluator::new(judged, Some(&agent)).keep_trajectories(false);
+    for (unseen, row) in [0usize, 1].into_iter().zip(rows.iter().filter(|r| r.0 == best.step)) {
+        let plan = EvalPlan { methods: vec![Method::PrmDdpg], seed: 11, runs: 1, unseen, show: 0 };
+        let e = evaluator.scenarios(open.clone(), 6, 2.0, &plan).unwrap();
+        let s = &e.report.methods[0];
+        assert_eq!((s.successes as f64 / 6.0 * 1e4).round(), (row.4 * 1e4).round(), "unseen {unseen}: {row:?}");
+        assert_eq!((s.collisions as f64 / 6.0 * 1e4).round(), (row.5 * 1e4).round(), "unseen {unseen}: {row:?}");
+    }
+    // Stopped and resumed: the same rows and the same best.bin.
+    run(&cfg_path, &resumed, false, |c| c.train.max_steps = 600).unwrap();
+    run(&cfg_path, &resumed, true, |_| {}).unwrap();
+    assert_eq!(pick_rows(&resumed), rows);
+    assert!(bundle_parts(&resumed.join("best.bin")) == bundle_parts(&pick.join("best.bin")), "best.bin after a resume");
+}
+
+/// A pick that cannot run is refused before any run directory is written, naming the key.
+#[test]
+fn a_pick_that_cannot_run_is_refused_up_front_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        ("maps = [\"nowhere.toml\"]", "nowhere.toml"),
+        ("maps = [\"open.toml\"]\nmethod = \"prm\"", "method"),
+        ("maps = [\"open.toml\"]\nset = [\"lidar.beams=24\"]", "train.pick.set"),
+        ("maps = [\"open.toml\"]\nset = [\"nav.switch_radius=-1\"]", "nav.switch_radius"),
+        ("maps = [\"open.toml\"]\nunseen = []", "train.pick.unseen"),
+        ("maps = [\"open.toml\"]\nscenarios = 0", "train.pick.scenarios"),
+    ];
+    for (i, (section, named)) in cases.iter().enumerate() {
+        let body = small() + "[train.pick]\n" + section + "\n";
+        let path = experiment(dir.path(), &body);
+        let out = dir.path().join(format!("run{i}"));
+        let e = ExperimentConfig::load(&path)
+            .and_then(|cfg| train(cfg, &path, &RunOptions { out: out.clone(), resume: false, quiet: true, stop: None }))
+            .expect_err(section);
+        let text = e.to_string();
+        assert!(text.contains(named), "{section}: {text}");
+        assert!(!out.join("checkpoint.bin").exists() && !out.join("config.toml").exists(), "{section}: wrote a run");
+    }
+    // Without periodic evaluations there is nothing to pick among.
+    let body = small().replace("eval_interval = 600", "eval_interval = 0") + "[train.pick]\nmaps = [\"open.toml\"]\n";
+    let e = ExperimentConfig::load(&experiment(dir.path(), &body)).unwrap_err().to_string();
+    assert!(e.contains("train.eval_interval") && e.contains("train.pick"), "{e}");
+}

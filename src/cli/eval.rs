@@ -1,12 +1,12 @@
 //! `prm-ddpg eval`: run PRM-DDPG, PRM and RRT with pure pursuit, and the policy alone on a
 //! map's query (or on random scenarios), print the table and write it with the figures.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use clap::Args;
 
-use crate::config::ExperimentConfig;
+use crate::config::{ExperimentConfig, apply_eval_overrides, take_eval_sections};
 use crate::error::{Error, Result};
 use crate::eval::{
     EvalPlan, Evaluator, Method, Outputs, SuiteOptions, run_suite as run_suite_on, suite_maps, write_outputs,
@@ -110,46 +110,6 @@ const MAX_FAILURE_PANELS: usize = 300;
 const MIN_RADIUS: f64 = 1e-3;
 const MAX_RADIUS: f64 = 10.0;
 
-/// The sections of the settings file `eval` reads; the rest comes from the policy. Exactly the
-/// sections [`take_eval_sections`] copies (a test holds the two together).
-const EVAL_SECTIONS: [&str; 7] = ["scenario", "planner", "nav", "drive", "pursuit", "dwa", "shield"];
-
-/// Puts the [`EVAL_SECTIONS`] of `settings` into the policy's `cfg`. The policy keeps its robot,
-/// lidar and observation; how it is driven and compared comes from the settings file (or the
-/// defaults), and so does how random cases are drawn: every policy meets the same cases
-/// whatever scenarios it trained on.
-fn take_eval_sections(cfg: &mut ExperimentConfig, settings: ExperimentConfig) {
-    cfg.scenario = settings.scenario;
-    // How training drew its maps means nothing here, and it is checked against the scenario
-    // order just replaced: a policy trained with map.files_share would be refused.
-    cfg.map.files_share = None;
-    cfg.planner = settings.planner;
-    cfg.nav = settings.nav;
-    cfg.drive = settings.drive;
-    cfg.pursuit = settings.pursuit;
-    cfg.dwa = settings.dwa;
-    cfg.shield = settings.shield;
-}
-
-/// `settings` with `--set` applied. A key outside [`EVAL_SECTIONS`] is refused, not ignored:
-/// the robot, lidar and observation are the policy's, and a `--set lidar.beams=24` that
-/// changed nothing would be silent garbage.
-fn apply_eval_overrides(
-    settings: &ExperimentConfig,
-    set: &[String],
-    config: Option<&Path>,
-) -> Result<ExperimentConfig> {
-    let overrides: Vec<crate::config::Override> = set.iter().map(|s| s.parse()).collect::<Result<_>>()?;
-    if let Some(o) = overrides.iter().find(|o| !EVAL_SECTIONS.contains(&o.key.split('.').next().unwrap_or(""))) {
-        return Err(Error::Usage(format!(
-            "--set {o}: eval reads only [{}] from its settings (the robot, lidar and observation are the policy's): set a key of those",
-            EVAL_SECTIONS.join("], [")
-        )));
-    }
-    let file = config.unwrap_or(Path::new("the built-in defaults"));
-    crate::config::apply_overrides(settings, &overrides, file)
-}
-
 /// `eval --suite`: every map of the suite, one table, files first, then the table.
 fn run_suite(
     args: &EvalArgs,
@@ -189,7 +149,7 @@ fn run_suite(
     let panels = if args.no_figures { 0 } else { args.failure_panels };
     // A suite writes no trajectories.json: keep only the shown runs' poses and the failed runs
     // its contact sheet draws.
-    let evaluator = Evaluator::new(cfg, agent).keep_trajectories(false).keep_failures(panels);
+    let evaluator = Evaluator::new(cfg, agent.as_ref()).keep_trajectories(false).keep_failures(panels);
     let suite_run = run_suite_on(&evaluator, &suite.display().to_string(), &maps, &plan, &opts)?;
     let written = write_suite(&suite_run, &out)?;
     let report = &suite_run.report;
@@ -265,7 +225,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         Some(path) => super::load_config(path)?,
         None => ExperimentConfig::default(),
     };
-    let settings = apply_eval_overrides(&settings, &args.set, args.config.as_deref())?;
+    let settings = apply_eval_overrides(&settings, &args.set, args.config.as_deref(), "--set")?;
     take_eval_sections(&mut cfg, settings);
     let trained_radius = cfg.robot.radius;
     if let Some(r) = args.radius {
@@ -304,7 +264,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     check_out_dir(&out)?;
     let runs = args.runs.unwrap_or(DEFAULT_RUNS);
     let plan = EvalPlan { methods, seed: args.seed, runs, unseen: args.unseen, show: args.show };
-    let evaluator = Evaluator::new(cfg, agent).keep_trajectories(args.trajectories);
+    let evaluator = Evaluator::new(cfg, agent.as_ref()).keep_trajectories(args.trajectories);
     let eval = match args.scenarios {
         Some(n) => {
             let min_distance = args.min_distance.unwrap_or(DEFAULT_MIN_DISTANCE);
@@ -342,46 +302,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::{EVAL_SECTIONS, ExperimentConfig, apply_eval_overrides, slug, take_eval_sections};
-
-    /// `--set` may change exactly what `run` takes from the settings: every section of
-    /// EVAL_SECTIONS is copied into the policy's config, and no other section is.
-    #[test]
-    fn the_sections_set_may_change_are_the_ones_taken_from_the_settings() {
-        // One key a section, each away from its default, so a section left uncopied shows.
-        let keys = [
-            "scenario.unseen=2",
-            "planner.margin=0.1",
-            "nav.switch_radius=0.4",
-            "drive.goal_tolerance=0.3",
-            "pursuit.lookahead=0.6",
-            "dwa.horizon_s=2.5",
-            "shield.inflation=0.04",
-        ];
-        let set: Vec<String> = keys.iter().map(|k| k.to_string()).collect();
-        let sections: Vec<&str> = keys.iter().filter_map(|k| k.split('.').next()).collect();
-        assert_eq!(sections, EVAL_SECTIONS, "one key of every section --set may change");
-        let settings = apply_eval_overrides(&ExperimentConfig::default(), &set, None).expect("valid keys");
-        let mut policy = ExperimentConfig::default();
-        policy.robot.radius = 0.3;
-        policy.lidar.beams = 36;
-        policy.env.max_steps += 1;
-        let mut cfg = policy.clone();
-        take_eval_sections(&mut cfg, settings.clone());
-        let table = |c: &ExperimentConfig| match toml::Value::try_from(c) {
-            Ok(toml::Value::Table(t)) => t,
-            other => panic!("a config writes as a TOML table: {other:?}"),
-        };
-        let (cfg, settings, policy) = (table(&cfg), table(&settings), table(&policy));
-        for (name, value) in &cfg {
-            if EVAL_SECTIONS.contains(&name.as_str()) {
-                assert_ne!(settings[name], policy[name], "[{name}] was set away from the policy's");
-                assert_eq!(*value, settings[name], "[{name}] comes from the settings");
-            } else {
-                assert_eq!(*value, policy[name], "[{name}] stays the policy's");
-            }
-        }
-    }
+    use super::slug;
 
     #[test]
     fn map_names_become_one_safe_path_component() {

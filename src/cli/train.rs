@@ -137,6 +137,10 @@ pub fn run(args: TrainArgs) -> Result<()> {
     }
     let signals = StopSignals::install()?;
     let opts = RunOptions { out: out.clone(), resume, quiet: args.quiet, stop: Some(signals.stop.clone()) };
+    let picked_by = match cfg.train.pick.enabled() {
+        true => format!(" on [train.pick] ({})", cfg.train.pick.method.name()),
+        false => " on the validation set".to_string(),
+    };
     let s = train(cfg, &config_path, &opts)?;
     for r in &s.repairs {
         eprintln!("note: {r}");
@@ -177,5 +181,13 @@ pub fn run(args: TrainArgs) -> Result<()> {
         s.steps as f64 / s.seconds.max(1e-9),
         out.join(CHECKPOINT_FILE).display()
     )?;
+    if let Some(b) = s.best_eval {
+        super::say!(
+            "best.bin: the policy of step {} ({:.1}% success, {:.1}% collision{picked_by})",
+            b.step,
+            100.0 * b.success,
+            100.0 * b.collision
+        )?;
+    }
     Ok(())
 }

@@ -23,15 +23,17 @@ use crate::sim::lidar::LidarConfig;
 use crate::sim::robot::{ACTION_DIM, RobotConfig};
 use crate::validate::Validate;
 
+mod eval_settings;
 mod map;
 mod overrides;
 mod renamed;
 mod train;
 
+pub use eval_settings::{EVAL_SECTIONS, apply_eval_overrides, take_eval_sections};
 pub use map::{GenerateSpec, MAX_GENERATED_WORLDS, MapSection};
 pub use overrides::{Override, apply_overrides};
 pub use renamed::{RENAMED_KEYS, get as value_at};
-pub use train::{EscapeConfig, GUIDE_CAPACITY, TrainConfig, TrainShieldConfig};
+pub use train::{EscapeConfig, GUIDE_CAPACITY, MAX_PICK_CASES, PickConfig, PickMethod, TrainConfig, TrainShieldConfig};
 
 /// Resolves a path written inside a file relative to that file's directory.
 ///
@@ -191,6 +193,14 @@ impl Validate for ExperimentConfig {
             ));
         }
         self.grid.validate()?;
+        if self.task == Task::Grid && self.train.pick.enabled() {
+            return Err(FieldError::new(
+                "train.pick.maps",
+                format!("{:?}", self.train.pick.maps),
+                "judges a policy that drives the robot; a grid policy moves between cells: remove [train.pick] with \
+                 task = \"grid\"",
+            ));
+        }
         if self.task == Task::Grid && self.agent.algorithm != crate::rl::Algorithm::Dqn {
             return Err(FieldError::new(
                 "task",
@@ -307,12 +317,13 @@ impl ExperimentConfig {
         self.map.train.iter().map(|m| resolve_relative(path, m)).collect()
     }
 
-    /// The train and validation map lists as absolute paths (built-in names unchanged),
+    /// The train, validation and `[train.pick]` map lists as absolute paths (built-in names unchanged),
     /// resolved relative to the config file `path`, for a run directory whose config must work
     /// from anywhere.
     pub fn resolve_map_lists(&mut self, path: &Path) -> Result<()> {
         self.map.train = absolute_map_paths(&self.map.train, path)?;
         self.map.validation = absolute_map_paths(&self.map.validation, path)?;
+        self.train.pick.maps = absolute_map_paths(&self.train.pick.maps, path)?;
         Ok(())
     }
 }

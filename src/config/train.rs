@@ -6,6 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::config::{ExperimentConfig, apply_eval_overrides};
 use crate::error::FieldError;
 use crate::sim::geometry::Real;
 use crate::validate::{self, Validate};
@@ -53,6 +54,9 @@ pub struct TrainConfig {
     pub escape: EscapeConfig,
     /// A safety filter on the commands of some environments (`[train.shield]`, off by default).
     pub shield: TrainShieldConfig,
+    /// `best.bin` picked by a method of `eval` on cases of its own (`[train.pick]`, off by
+    /// default: picked by the training validation).
+    pub pick: PickConfig,
     /// Also write TensorBoard event files into the run directory (default true): the scalars
     /// of `train.csv`, `eval.csv` and `episodes.csv`. The CSVs stay what a resume reads.
     pub tensorboard: bool,
@@ -78,6 +82,7 @@ impl Default for TrainConfig {
             stop_success_rate: None,
             escape: EscapeConfig::default(),
             shield: TrainShieldConfig::default(),
+            pick: PickConfig::default(),
             tensorboard: true,
         }
     }
@@ -102,6 +107,15 @@ impl Validate for TrainConfig {
         validate::count_in_range("train.window", self.window, 1, 1_000_000)?;
         self.escape.validate()?;
         self.shield.validate()?;
+        self.pick.validate()?;
+        if self.pick.enabled() && self.eval_interval == 0 {
+            return Err(FieldError::new(
+                "train.eval_interval",
+                0,
+                "must be at least 1 with [train.pick]: the pick judges the policy of each periodic evaluation; set \
+                 train.eval_interval or remove train.pick.maps",
+            ));
+        }
         if self.shield.envs > self.n_envs {
             return Err(FieldError::new(
                 "train.shield.envs",
@@ -200,6 +214,127 @@ impl Validate for TrainShieldConfig {
                 self.imitation,
                 "needs train.shield.envs of at least 1: it imitates the filter's replacements",
             ));
+        }
+        Ok(())
+    }
+}
+
+/// How `[train.pick]` drives the policy on its cases: a policy method of `eval`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PickMethod {
+    /// PRM waypoints on the known map, followed by the policy (`eval`'s `prm-ddpg`).
+    #[default]
+    PrmDdpg,
+    /// PRM-DDPG behind DWA's safety check (`prm-ddpg-shield`).
+    PrmDdpgShield,
+    /// The policy alone, given the final goal (`ddpg`).
+    Ddpg,
+}
+
+impl PickMethod {
+    /// `eval`'s name of the method (`--methods`).
+    pub fn name(self) -> &'static str {
+        match self {
+            PickMethod::PrmDdpg => "prm-ddpg",
+            PickMethod::PrmDdpgShield => "prm-ddpg-shield",
+            PickMethod::Ddpg => "ddpg",
+        }
+    }
+}
+
+/// Most cases `[train.pick]` runs at each evaluation (maps x unseen counts x scenarios).
+pub const MAX_PICK_CASES: usize = 100_000;
+
+/// `[train.pick]`: which policy `best.bin` keeps, judged as `eval` measures a policy.
+///
+/// Training's own validation drives the policy alone (or along fixed routes) on the training
+/// task. A policy that will be used as PRM-DDPG with replanning, among obstacles the map does
+/// not show, is better picked by exactly that: at each periodic evaluation the policy runs as
+/// `eval --map M --scenarios N --seed S --unseen U --methods METHOD --set ...` would run it,
+/// for every map M and unseen count U listed, and the evaluation with the most arrivals over
+/// all those cases (then the fewest collisions) is kept as `best.bin`. Training itself is
+/// untouched: the same seed trains the same weights with or without the pick. Each
+/// evaluation's figures go to `pick.csv`, one row per map and unseen count.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PickConfig {
+    /// Maps the cases are drawn on: files relative to the experiment file, or the built-in
+    /// names `fe` and `se` (default none: the pick is off and training's validation picks).
+    pub maps: Vec<String>,
+    /// The method the policy is judged by (default `prm-ddpg`).
+    pub method: PickMethod,
+    /// Random start-goal pairs per map and unseen count, as `eval --scenarios` (default 100).
+    pub scenarios: usize,
+    /// Their seed, as `eval --seed` (default 11). Keep it apart from the seeds the policy is
+    /// tested on: the pick tunes to it.
+    pub seed: u64,
+    /// Unseen obstacles per case, as `eval --unseen`: one set of cases for each entry
+    /// (default `[0, 3]`).
+    pub unseen: Vec<usize>,
+    /// Smallest start-goal distance, metres, as `eval --min-distance` (default 5).
+    pub min_distance: Real,
+    /// `eval`'s settings, as `eval --set` takes them (`"nav.replan=true"`,
+    /// `"drive.turn_in_place_exit_deg=45"`): keys of `[scenario]`, `[planner]`, `[nav]`,
+    /// `[drive]`, `[pursuit]`, `[dwa]` and `[shield]`, applied to the built-in defaults, not
+    /// to this file's sections, so the pick drives as `eval` without `--config` does.
+    pub set: Vec<String>,
+}
+
+impl Default for PickConfig {
+    fn default() -> Self {
+        Self {
+            maps: Vec::new(),
+            method: PickMethod::PrmDdpg,
+            scenarios: 100,
+            seed: 11,
+            unseen: vec![0, 3],
+            min_distance: 5.0,
+            set: Vec::new(),
+        }
+    }
+}
+
+impl PickConfig {
+    /// Whether the pick is on (it has maps).
+    pub fn enabled(&self) -> bool {
+        !self.maps.is_empty()
+    }
+
+    /// The evaluation settings the pick drives with: the built-in defaults with `set` applied.
+    pub fn settings(&self) -> crate::error::Result<ExperimentConfig> {
+        apply_eval_overrides(&ExperimentConfig::default(), &self.set, None, "train.pick.set")
+    }
+}
+
+impl Validate for PickConfig {
+    fn validate(&self) -> Result<(), FieldError> {
+        validate::count_in_range("train.pick.scenarios", self.scenarios, 1, 10_000)?;
+        if self.enabled() && self.unseen.is_empty() {
+            return Err(FieldError::new(
+                "train.pick.unseen",
+                "[]",
+                "needs at least one unseen count (0 for the maps as they are), one set of cases each",
+            ));
+        }
+        for &u in &self.unseen {
+            validate::count_in_range("train.pick.unseen", u, 0, crate::env::unseen::MAX_UNSEEN)?;
+        }
+        let cases = self.maps.len() * self.unseen.len() * self.scenarios;
+        if cases > MAX_PICK_CASES {
+            return Err(FieldError::new(
+                "train.pick.scenarios",
+                self.scenarios,
+                format!(
+                    "makes {cases} cases at every evaluation ({} maps x {} unseen counts); at most {MAX_PICK_CASES}",
+                    self.maps.len(),
+                    self.unseen.len()
+                ),
+            ));
+        }
+        validate::in_range("train.pick.min_distance", self.min_distance, 0.0, 1e4)?;
+        if let Err(e) = self.settings() {
+            return Err(FieldError::new("train.pick.set", format!("{:?}", self.set), e.to_string()));
         }
         Ok(())
     }

@@ -69,10 +69,11 @@ struct Slot<'a> {
 /// before it runs against the worst case: every run driving to the time limit.
 pub const MAX_TRAJECTORY_BYTES: u64 = 2 << 30;
 
-/// Runs methods on cases of one map with one policy.
-pub struct Evaluator {
+/// Runs methods on cases of one map with one policy, which it borrows: `train` judges the
+/// policy it is training (`[train.pick]`) without copying it.
+pub struct Evaluator<'a> {
     cfg: ExperimentConfig,
-    agent: Option<Learner>,
+    agent: Option<&'a Learner>,
     robot: DiffDrive,
     /// Keep every run's poses in [`Evaluation::trajectories`] (for `trajectories.json`).
     keep_trajectories: bool,
@@ -80,10 +81,10 @@ pub struct Evaluator {
     keep_failures: usize,
 }
 
-impl Evaluator {
+impl<'a> Evaluator<'a> {
     /// An evaluator for the robot, lidar, planners and `[drive]` limits of `cfg`, driving with
     /// `agent` where a method needs the policy.
-    pub fn new(cfg: ExperimentConfig, agent: Option<Learner>) -> Self {
+    pub fn new(cfg: ExperimentConfig, agent: Option<&'a Learner>) -> Self {
         let robot = DiffDrive::new(cfg.robot.clone());
         Self { cfg, agent, robot, keep_trajectories: true, keep_failures: 0 }
     }
@@ -434,7 +435,7 @@ impl Evaluator {
     /// PRM for the policy's methods with `nav.drivable_roadmap`: a path whose every edge the
     /// policy drives on the known map ([`crate::planning::plan_prm_drivable`]).
     fn plan_drivable<R: Rng + ?Sized>(&self, known: &Arc<World>, case: &Case, rng: &mut R) -> Result<Planned> {
-        let Some(agent) = &self.agent else {
+        let Some(agent) = self.agent else {
             return Err(Error::Usage(
                 "nav.drivable_roadmap checks roadmap edges with the policy: pass --checkpoint DIR".into(),
             ));
@@ -535,7 +536,7 @@ impl Evaluator {
         if method.planner().is_some() && path.is_none() {
             return Ok(Run { record, planned, trajectory: vec![case.start] });
         }
-        let drive = match (method, &self.agent) {
+        let drive = match (method, self.agent) {
             (Method::Prm | Method::Rrt, _) => {
                 let path = path.as_ref().map(|p| p.points.clone()).unwrap_or_default();
                 pursue(actual, &self.robot, &Path::new(path), case.start, &self.cfg.pursuit, limits)

@@ -263,7 +263,7 @@ pub struct SuiteReport {
 ///
 /// Fails with the first failing map's error (in map order), prefixed with its file.
 pub fn run_suite(
-    evaluator: &Evaluator,
+    evaluator: &Evaluator<'_>,
     suite: &str,
     maps: &[PathBuf],
     plan: &EvalPlan,
@@ -349,7 +349,7 @@ type MapOutcome = Result<(MapResult, Vec<FailedRun>)>;
 
 /// One map: loaded, evaluated, and scored under BARN's protocol when asked; with the failed
 /// runs the evaluator kept.
-fn run_map(evaluator: &Evaluator, file: &Path, plan: &EvalPlan, opts: &SuiteOptions) -> MapOutcome {
+fn run_map(evaluator: &Evaluator<'_>, file: &Path, plan: &EvalPlan, opts: &SuiteOptions) -> MapOutcome {
     let name = file.file_name().map_or_else(|| file.display().to_string(), |n| n.to_string_lossy().into_owned());
     let in_map = |e: Error| match e {
         // Errors that already name a file keep it; the rest gain the map's.
@@ -600,7 +600,7 @@ mod tests {
     #[test]
     fn an_evaluator_can_be_shared_between_threads() {
         fn shared<T: Sync>() {}
-        shared::<Evaluator>();
+        shared::<Evaluator<'static>>();
     }
 
     #[test]

@@ -327,7 +327,7 @@ impl GridTrainer {
             })
             .collect::<Result<Vec<_>>>()?;
         let cases = validation_cases(&cfg, &val_grids)?;
-        repairs.extend(truncate_logs(out, state.steps)?);
+        repairs.extend(truncate_logs(out, state.steps, &LOGS)?);
         Ok(Self {
             cfg,
             grids,
@@ -398,7 +398,7 @@ impl GridTrainer {
 
     fn record_eval(&mut self, e: EvalPoint) -> Result<()> {
         let s = &mut self.state;
-        record_evaluation(&mut s.last_eval, &mut s.best_eval, &self.agent, &self.cfg, &self.out, e)
+        record_evaluation(&mut s.last_eval, &mut s.best_eval, &self.agent, &self.cfg, &self.out, e, None)
     }
 
     fn run(&mut self, quiet: bool, stop: Option<&AtomicBool>) -> Result<TrainSummary> {
@@ -407,7 +407,7 @@ impl GridTrainer {
         let n = tc.n_envs;
         let d = self.cfg.grid.obs_dim();
         let bar = progress_bar(quiet, tc.max_steps, self.state.steps);
-        let mut logs = Logs::open(&self.out, tc.tensorboard, self.state.steps + 1)?;
+        let mut logs = Logs::open(&self.out, tc.tensorboard, false, self.state.steps + 1)?;
         let (mut obs, mut next) = (vec![0.0f32; n * d], vec![0.0f32; d]);
         let mut batch = DqnBatch::default();
         let mut interval = std::mem::take(&mut self.state.interval);

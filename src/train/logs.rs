@@ -9,12 +9,13 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use super::pick::PickResult;
 use crate::env::EpisodeSummary;
 use crate::error::{Error, Result};
 use crate::experiment::EvalPoint;
 use crate::io::tfevents::EventWriter;
 use crate::io::write_atomic;
-use crate::run_dir::{EPISODES_LOG, EVAL_LOG, LOGS, LogFile, TRAIN_LOG};
+use crate::run_dir::{EPISODES_LOG, EVAL_LOG, LogFile, PICK_LOG, TRAIN_LOG};
 
 /// Running means over one logging interval.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -49,6 +50,8 @@ pub(super) struct Logs {
     pub(super) episodes: (PathBuf, std::io::BufWriter<std::fs::File>),
     pub(super) train: (PathBuf, std::io::BufWriter<std::fs::File>),
     pub(super) eval: (PathBuf, std::io::BufWriter<std::fs::File>),
+    /// `pick.csv`, with `[train.pick]`.
+    pick: Option<(PathBuf, std::io::BufWriter<std::fs::File>)>,
     /// The TensorBoard event file of this invocation, with `train.tensorboard`.
     tensorboard: Option<EventWriter>,
 }
@@ -72,13 +75,15 @@ fn write_row(log: &mut (PathBuf, std::io::BufWriter<std::fs::File>), row: std::f
 }
 
 impl Logs {
-    /// Opens the logs of `dir`; the event file (with `tensorboard`) starts at `start_step`, the
-    /// first step this invocation logs (TensorBoard drops earlier files' events from there on).
-    pub(super) fn open(dir: &Path, tensorboard: bool, start_step: u64) -> Result<Self> {
+    /// Opens the logs of `dir` (`pick.csv` too with `pick`); the event file (with
+    /// `tensorboard`) starts at `start_step`, the first step this invocation logs (TensorBoard
+    /// drops earlier files' events from there on).
+    pub(super) fn open(dir: &Path, tensorboard: bool, pick: bool, start_step: u64) -> Result<Self> {
         Ok(Self {
             episodes: append(dir.join(EPISODES_LOG.name))?,
             train: append(dir.join(TRAIN_LOG.name))?,
             eval: append(dir.join(EVAL_LOG.name))?,
+            pick: if pick { Some(append(dir.join(PICK_LOG.name))?) } else { None },
             tensorboard: if tensorboard { Some(EventWriter::create(dir, wall_time(), start_step)?) } else { None },
         })
     }
@@ -155,11 +160,39 @@ impl Logs {
         )
     }
 
+    /// The pick's rows of one evaluation (`pick.csv`), and its pooled rates to TensorBoard.
+    pub(super) fn pick(&mut self, r: &PickResult) -> Result<()> {
+        let Some(log) = &mut self.pick else {
+            return Err(crate::error::Error::internal("a pick result without pick.csv open"));
+        };
+        let fraction = |n: usize, of: usize| n as f64 / of.max(1) as f64;
+        for row in &r.rows {
+            write_row(
+                log,
+                format_args!(
+                    "{},{},{},{},{:.4},{:.4},{:.4}",
+                    r.point.step,
+                    row.map.replace(',', " "),
+                    row.unseen,
+                    row.runs,
+                    fraction(row.successes, row.runs),
+                    fraction(row.collisions, row.runs),
+                    fraction(row.timeouts, row.runs)
+                ),
+            )?;
+        }
+        let p = &r.point;
+        self.scalars(
+            p.step,
+            &[("pick/success_rate", p.success), ("pick/collision_rate", p.collision), ("pick/timeout_rate", p.timeout)],
+        )
+    }
+
     /// Writes out and syncs every log. Called before each checkpoint, so that the rows a
     /// checkpoint counts on are on disk before it is, even across a power loss (a resume
     /// drops rows beyond the checkpoint, but cannot bring back missing ones).
     pub(super) fn flush(&mut self) -> Result<()> {
-        for log in [&mut self.episodes, &mut self.train, &mut self.eval] {
+        for log in [&mut self.episodes, &mut self.train, &mut self.eval].into_iter().chain(self.pick.as_mut()) {
             log.1.flush().map_err(|e| Error::io(&log.0, "cannot write log", e))?;
             log.1.get_ref().sync_data().map_err(|e| Error::io(&log.0, "cannot sync log", e))?;
         }
@@ -170,11 +203,11 @@ impl Logs {
     }
 }
 
-/// Drops log rows written after the checkpoint a resume starts from, so the logs read as if
-/// the run had never stopped.
-pub(super) fn truncate_logs(dir: &Path, steps: u64) -> Result<Vec<String>> {
+/// Drops rows of the run's `logs` written after the checkpoint a resume starts from, so the
+/// logs read as if the run had never stopped.
+pub(super) fn truncate_logs(dir: &Path, steps: u64, logs: &[LogFile]) -> Result<Vec<String>> {
     let mut repairs = Vec::new();
-    for log in LOGS {
+    for log in logs {
         let path = dir.join(log.name);
         let text = match std::fs::read_to_string(&path) {
             Ok(text) => text,
@@ -189,7 +222,7 @@ pub(super) fn truncate_logs(dir: &Path, steps: u64) -> Result<Vec<String>> {
             }
             Err(e) => return Err(Error::io(&path, "cannot read log", e)),
         };
-        let (kept, damaged) = rows_up_to(&text, &log, steps).map_err(|problem| {
+        let (kept, damaged) = rows_up_to(&text, log, steps).map_err(|problem| {
             Error::parse(
                 &path,
                 format!("{problem}: this is not the {} log of a run; move it away to start it again", log.name),
@@ -246,6 +279,7 @@ pub fn episode_outcome(outcome: Outcome) -> &'static str {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::run_dir::LOGS;
 
     /// Regression: a partial last row (the process was killed while appending) whose cut-off
     /// step number was small was kept by a resume as if it were an early row.
@@ -255,12 +289,12 @@ mod tests {
         let p = dir.path().join("train.csv");
         let h = TRAIN_LOG.header();
         std::fs::write(&p, format!("{h}\n400,10,1,1,1,1,1\n800,20,1,1,1,1,1\n1200,30,1,1,1,1,1\n1")).unwrap();
-        truncate_logs(dir.path(), 800).unwrap();
+        truncate_logs(dir.path(), 800, &LOGS).unwrap();
         assert_eq!(std::fs::read_to_string(&p).unwrap(), format!("{h}\n400,10,1,1,1,1,1\n800,20,1,1,1,1,1\n"));
         let e = EPISODES_LOG.header();
         std::fs::write(dir.path().join("episodes.csv"), format!("{e}\n1,100,0,0,1,goal,0\n2,900,0,0,1,goal,0\n3,9"))
             .unwrap();
-        truncate_logs(dir.path(), 800).unwrap();
+        truncate_logs(dir.path(), 800, &LOGS).unwrap();
         assert_eq!(
             std::fs::read_to_string(dir.path().join("episodes.csv")).unwrap(),
             format!("{e}\n1,100,0,0,1,goal,0\n")
@@ -275,7 +309,7 @@ mod tests {
         let h = TRAIN_LOG.header();
         std::fs::write(dir.path().join("train.csv"), format!("{h}\n400,10,1,1,1,1,1\ngarbage\n800,20,1\n")).unwrap();
         std::fs::write(dir.path().join("eval.csv"), format!("{}\n", EVAL_LOG.header())).unwrap();
-        let repairs = truncate_logs(dir.path(), 800).unwrap();
+        let repairs = truncate_logs(dir.path(), 800, &LOGS).unwrap();
         // episodes.csv was missing: back with its header.
         assert_eq!(
             std::fs::read_to_string(dir.path().join("episodes.csv")).unwrap(),
@@ -285,7 +319,7 @@ mod tests {
         assert!(repairs.iter().any(|r| r.contains("episodes.csv was missing")), "{repairs:?}");
         assert!(repairs.iter().any(|r| r.contains("dropped 2 damaged row(s)")), "{repairs:?}");
         std::fs::write(dir.path().join("eval.csv"), "name,value\n1,2\n").unwrap();
-        let e = truncate_logs(dir.path(), 800).unwrap_err().to_string();
+        let e = truncate_logs(dir.path(), 800, &LOGS).unwrap_err().to_string();
         assert!(e.contains("eval.csv") && e.contains("not the eval.csv log"), "{e}");
     }
 }

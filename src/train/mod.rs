@@ -8,6 +8,7 @@
 //! | `checkpoint.bin` | everything an exact resume needs (see below), written atomically |
 //! | `best.bin` | the best policy by periodic evaluation |
 //! | `episodes.csv`, `train.csv`, `eval.csv` | the logs ([`crate::run_dir`] names their columns) |
+//! | `pick.csv` | with `[train.pick]`: how each evaluated policy drove as `eval` runs it |
 //!
 //! The checkpoint is one [`Bundle`]: the agent's parts (actor, critics, targets, both Adam
 //! states), `train.state` (counters, every RNG, the exploration noise, the environments'
@@ -19,13 +20,15 @@
 //! The module's files follow the loop's seams: this file holds [`train`] and the loop itself,
 //! read top to bottom; `state` the trainer's state, a fresh start and a resume; `logs` the CSV
 //! logs; `faults` the test-only fault injection, kept out of the loop's reading path; `escape`
-//! the escape exploration; `shield` the safety filter of `[train.shield]`; `grid` the loop of
-//! the grid path-planning task (`task = "grid"`).
+//! the escape exploration; `shield` the safety filter of `[train.shield]`; `pick` the
+//! `[train.pick]` judge of `best.bin`; `grid` the loop of the grid path-planning task
+//! (`task = "grid"`).
 
 pub mod escape;
 mod faults;
 mod grid;
 mod logs;
+mod pick;
 pub mod shield;
 mod state;
 
@@ -85,7 +88,8 @@ pub struct TrainSummary {
     /// The evaluation at the end of the run.
     pub last_eval: Option<EvalPoint>,
     /// The best periodic evaluation, the one `best.bin` holds (none when no periodic
-    /// evaluation ran: then `best.bin` is the final policy).
+    /// evaluation ran: then `best.bin` is the final policy). With `[train.pick]` it is the
+    /// pick's point: its pooled rates over the pick's cases, `mean_reward` 0.
     #[serde(default)]
     pub best_eval: Option<EvalPoint>,
     /// Wall-clock seconds of this invocation.
@@ -152,11 +156,14 @@ pub fn train(mut cfg: ExperimentConfig, config_path: &Path, opts: &RunOptions) -
             other => other,
         })?;
     }
+    // The pick's maps load before anything is written, so a wrong one costs no run directory.
+    let pick = pick::Pick::new(&cfg, config_path)?;
     let mut trainer = if opts.resume {
         Trainer::resume(cfg, worlds, val_worlds, &opts.out)?
     } else {
         Trainer::fresh(cfg, worlds, val_worlds, &opts.out)?
     };
+    trainer.pick = pick;
     trainer.run(opts.quiet, opts.stop.as_deref())
 }
 
@@ -167,7 +174,7 @@ impl Trainer {
         let n = tc.n_envs;
         let d = self.envs.obs_dim();
         let bar = progress_bar(quiet, tc.max_steps, self.state.steps);
-        let mut logs = Logs::open(&self.out, tc.tensorboard, self.state.steps + 1)?;
+        let mut logs = Logs::open(&self.out, tc.tensorboard, self.pick.is_some(), self.state.steps + 1)?;
         let mut obs = vec![0.0f32; n * d];
         let mut actions = vec![0.0f32; n * ACTION_DIM];
         let mut noise_buf = [0.0f32; ACTION_DIM];
@@ -365,8 +372,16 @@ impl Trainer {
             if tc.eval_interval > 0 && crossed(steps, n as u64, tc.eval_interval) {
                 let e = evaluate(&self.agent, &self.cfg, &self.val_worlds, &self.eval_set, steps)?;
                 logs.eval(&e)?;
+                let picked = match &self.pick {
+                    Some(pick) => {
+                        let r = pick.judge(&self.agent, steps).map_err(|e| self.stopped(e))?;
+                        logs.pick(&r)?;
+                        Some(r.point)
+                    }
+                    None => None,
+                };
                 logs.flush()?;
-                self.record_eval(e).map_err(|e| self.stopped(e))?;
+                self.record_eval(e, picked).map_err(|e| self.stopped(e))?;
             }
             // Checkpoint.
             if crossed(steps, n as u64, tc.checkpoint_interval) {

@@ -25,7 +25,7 @@ use crate::rl::noise::{ActionNoise, NoiseState};
 use crate::rl::replay::ReplayBuffer;
 use crate::rl::{ACTION_DIM, AgentConfig, Algorithm, Learner, Priorities};
 use crate::rng::{self, StreamRng};
-use crate::run_dir::{BEST_FILE, CHECKPOINT_FILE, CONFIG_FILE, LOGS, POLICIES_DIR, kept_policy_file};
+use crate::run_dir::{BEST_FILE, CHECKPOINT_FILE, CONFIG_FILE, POLICIES_DIR, kept_policy_file, run_logs};
 use crate::sim::lidar::Lidar;
 use crate::sim::robot::DiffDrive;
 use crate::sim::world::World;
@@ -181,7 +181,8 @@ pub(super) fn read_replay(
 /// Remembers evaluation `e` as the last (`last_eval`) and, when it beats `best_eval` (more
 /// successes, then fewer collisions), as the best, and writes its policy: to [`BEST_FILE`]
 /// when it is the best so far, and with `train.keep_policies` to [`POLICIES_DIR`] as well,
-/// whatever it scored. Both trainers (navigation and grid) record through this. A resumed
+/// whatever it scored. With `[train.pick]`, `picked` (the pick's point of the same policy)
+/// competes for best instead of `e`, and `best_eval` holds pick points. Both trainers (navigation and grid) record through this. A resumed
 /// run evaluates again at the same steps past its checkpoint and writes the same policies
 /// (only the config copy in each file carries the resumed run's stopping keys).
 pub(super) fn record_evaluation(
@@ -191,12 +192,14 @@ pub(super) fn record_evaluation(
     cfg: &ExperimentConfig,
     out: &Path,
     e: EvalPoint,
+    picked: Option<EvalPoint>,
 ) -> Result<()> {
     *last_eval = Some(e);
-    let best = best_eval.is_none_or(|b| (e.success, -e.collision) > (b.success, -b.collision));
+    let c = picked.unwrap_or(e);
+    let best = best_eval.is_none_or(|b| (c.success, -c.collision) > (b.success, -b.collision));
     if best {
-        *best_eval = Some(e);
-        write_policy(agent, cfg, &e, &out.join(BEST_FILE))?;
+        *best_eval = Some(c);
+        write_policy(agent, cfg, &c, &out.join(BEST_FILE))?;
     }
     if cfg.train.keep_policies {
         let dir = out.join(POLICIES_DIR);
@@ -318,6 +321,8 @@ pub(super) struct Trainer {
     pub(super) out: PathBuf,
     /// What a resume repaired in the logs, for the summary.
     pub(super) repairs: Vec<String>,
+    /// `[train.pick]`, when on: what picks `best.bin` instead of the evaluation set.
+    pub(super) pick: Option<super::pick::Pick>,
     /// The exclusive lock on `out`, held for the trainer's lifetime.
     pub(super) _lock: DirLock,
     /// Test builds only: a fault to inject and the step from which it is due.
@@ -375,7 +380,7 @@ impl Trainer {
             maps: fingerprints(&cfg, &worlds, &val_worlds),
         };
         write_atomic(&out.join(CONFIG_FILE), config_to_toml(&cfg)?.as_bytes())?;
-        for log in LOGS {
+        for log in run_logs(cfg.train.pick.enabled()) {
             write_atomic(&out.join(log.name), format!("{}\n", log.header()).as_bytes())?;
         }
         let parts = Parts { agent, replay, priorities, guide, noise, escape, envs, state, eval_set };
@@ -409,6 +414,7 @@ impl Trainer {
             eval_set,
             out: out.to_path_buf(),
             repairs,
+            pick: None,
             _lock: lock,
             #[cfg(test)]
             fault: None,
@@ -483,7 +489,7 @@ impl Trainer {
         };
         let eval_set = eval_scenarios(&cfg, &val_worlds)?;
         let mut repairs = adjusted;
-        repairs.extend(truncate_logs(out, state.steps)?);
+        repairs.extend(truncate_logs(out, state.steps, &run_logs(cfg.train.pick.enabled()))?);
         let parts = Parts { agent, replay, priorities, guide, noise, escape, envs, state, eval_set };
         Ok(Self::assemble(cfg, val_worlds, parts, out, repairs, lock))
     }
@@ -512,10 +518,11 @@ impl Trainer {
         stopped_at(&self.out, self.state.steps, e)
     }
 
-    /// Remembers an evaluation and writes its policy ([`record_evaluation`]).
-    pub(super) fn record_eval(&mut self, e: EvalPoint) -> Result<()> {
+    /// Remembers an evaluation and writes its policy ([`record_evaluation`]); `picked` is the
+    /// pick's point of the same policy, with `[train.pick]`.
+    pub(super) fn record_eval(&mut self, e: EvalPoint, picked: Option<EvalPoint>) -> Result<()> {
         let s = &mut self.state;
-        record_evaluation(&mut s.last_eval, &mut s.best_eval, &self.agent, &self.cfg, &self.out, e)
+        record_evaluation(&mut s.last_eval, &mut s.best_eval, &self.agent, &self.cfg, &self.out, e, picked)
     }
 
     pub(super) fn window_mean(&self) -> (f64, f64) {
