@@ -69,6 +69,14 @@ struct Slot<'a> {
 /// before it runs against the worst case: every run driving to the time limit.
 pub const MAX_TRAJECTORY_BYTES: u64 = 2 << 30;
 
+/// Refuses a number of random cases outside 1 to [`MAX_RUNS`].
+fn check_scenario_count(n: usize) -> Result<()> {
+    match (1..=MAX_RUNS).contains(&n) {
+        true => Ok(()),
+        false => Err(Error::Usage(format!("--scenarios {n}: must be between 1 and {MAX_RUNS}"))),
+    }
+}
+
 /// Runs methods on cases of one map with one policy, which it borrows: `train` judges the
 /// policy it is training (`[train.pick]`) without copying it.
 pub struct Evaluator<'a> {
@@ -154,16 +162,38 @@ impl<'a> Evaluator<'a> {
     /// `n` seeded random start-goal pairs at least `min_distance` apart (the paper's queries
     /// are 15 m and 13.6 m), each run once per method.
     pub fn scenarios(&self, known: Arc<World>, n: usize, min_distance: Real, plan: &EvalPlan) -> Result<Evaluation> {
-        if !(1..=MAX_RUNS).contains(&n) {
-            return Err(Error::Usage(format!("--scenarios {n}: must be between 1 and {MAX_RUNS}")));
-        }
+        check_scenario_count(n)?;
+        self.check_plan(plan, Some(n))?;
+        let cases = self.scenario_cases(&known, n, min_distance, plan)?;
+        self.evaluate(known, cases, plan, true)
+    }
+
+    /// [`Evaluator::scenarios`] on cases drawn before by [`Evaluator::scenario_cases`] (with
+    /// the same settings, map and plan): the same evaluation, without drawing the cases and
+    /// solving their shortest paths again, for a caller that runs them many times.
+    pub fn scenarios_on(&self, known: Arc<World>, cases: Vec<Case>, plan: &EvalPlan) -> Result<Evaluation> {
+        self.check_plan(plan, Some(cases.len()))?;
+        self.evaluate(known, cases, plan, true)
+    }
+
+    /// The cases of [`Evaluator::scenarios`]: `n` seeded start-goal pairs joined by a
+    /// collision-free path, with `plan.unseen` unseen obstacles each (drawn from `plan.seed`;
+    /// the plan's methods play no part). Fails with what to change when the map cannot supply
+    /// them.
+    pub fn scenario_cases(
+        &self,
+        known: &Arc<World>,
+        n: usize,
+        min_distance: Real,
+        plan: &EvalPlan,
+    ) -> Result<Vec<Case>> {
+        check_scenario_count(n)?;
         let diagonal = known.width().hypot(known.height());
         if !(min_distance.is_finite() && min_distance >= 0.0 && min_distance < diagonal) {
             return Err(Error::Usage(format!(
                 "--min-distance {min_distance}: must be at least 0 and below the map's diagonal ({diagonal:.2} m)"
             )));
         }
-        self.check_plan(plan, Some(n))?;
         let sampler = ScenarioConfig { min_distance, max_distance: diagonal, ..self.cfg.scenario.uniform() };
         let mut rng = rng::stream(plan.seed, "eval-scenarios", 0);
         let mut cases = Vec::with_capacity(n);
@@ -180,21 +210,21 @@ impl<'a> Evaluator<'a> {
                 )));
             }
             // The sampler keeps both ends free; a pair no path joins is drawn again.
-            let s = sampler.sample(&known, self.radius(), &mut rng).map_err(|e| {
+            let s = sampler.sample(known, self.radius(), &mut rng).map_err(|e| {
                 // Suggest a shorter distance only where one would fit: if not even pairs at any
                 // distance fit, the map or the clearances are the limit.
                 let nearer = ScenarioConfig { min_distance: 0.0, ..sampler.clone() };
                 let mut probe = rng::stream(plan.seed, "eval-scenarios-probe", 0);
-                if min_distance > 0.0 && nearer.sample(&known, self.radius(), &mut probe).is_ok() {
+                if min_distance > 0.0 && nearer.sample(known, self.radius(), &mut probe).is_ok() {
                     Error::Usage(format!("{e} (for eval: lower --min-distance, now {min_distance} m)"))
                 } else {
                     e
                 }
             })?;
-            let Ok(route) = self.shortest(&known, s.start.position(), s.goal) else { continue };
-            cases.push(self.make_case(&known, route, Some(s.start.theta), plan, cases.len())?);
+            let Ok(route) = self.shortest(known, s.start.position(), s.goal) else { continue };
+            cases.push(self.make_case(known, route, Some(s.start.theta), plan, cases.len())?);
         }
-        self.evaluate(known, cases, plan, true)
+        Ok(cases)
     }
 
     /// Checks the plan for `scenarios` random cases, or for the query when `None`.

@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use crate::config::{ExperimentConfig, resolve_relative, take_eval_sections};
 use crate::error::{Error, Result};
-use crate::eval::{EvalPlan, Evaluator, Method};
+use crate::eval::{Case, EvalPlan, Evaluator, Method};
 use crate::experiment::EvalPoint;
 use crate::rl::Learner;
 use crate::sim::maps::load_map;
@@ -39,11 +39,18 @@ pub(super) struct PickResult {
     pub(super) point: EvalPoint,
 }
 
-/// The pick of a run: its maps loaded once, and the settings it drives with.
+/// One set of the pick's cases: a map and an unseen count, drawn once.
+struct PickSet {
+    map: Arc<World>,
+    unseen: usize,
+    cases: Vec<Case>,
+}
+
+/// The pick of a run: its cases drawn once, and the settings it drives with.
 pub(super) struct Pick {
     /// The experiment with the evaluation sections of `train.pick.set` (on the defaults).
     cfg: ExperimentConfig,
-    maps: Vec<Arc<World>>,
+    sets: Vec<PickSet>,
     method: Method,
 }
 
@@ -76,7 +83,30 @@ impl Pick {
                 })
             })
             .collect::<Result<Vec<_>>>()?;
-        Ok(Some(Self { cfg: judged, maps, method }))
+        // Drawn here, so a map that cannot supply them is refused before training starts,
+        // and each evaluation drives them without solving their shortest paths again.
+        let drawer = Evaluator::new(judged.clone(), None);
+        let mut sets = Vec::with_capacity(maps.len() * pc.unseen.len());
+        for map in &maps {
+            for &unseen in &pc.unseen {
+                let plan = Self::plan(method, pc.seed, unseen);
+                let cases = drawer.scenario_cases(map, pc.scenarios, pc.min_distance, &plan).map_err(|e| match e {
+                    Error::Usage(message) => Error::Usage(format!(
+                        "{}: train.pick (map {}, {unseen} unseen): {message}",
+                        config_path.display(),
+                        map.name()
+                    )),
+                    other => other,
+                })?;
+                sets.push(PickSet { map: map.clone(), unseen, cases });
+            }
+        }
+        Ok(Some(Self { cfg: judged, sets, method }))
+    }
+
+    /// What `eval --seed seed --unseen unseen --methods METHOD --scenarios N` plans.
+    fn plan(method: Method, seed: u64, unseen: usize) -> EvalPlan {
+        EvalPlan { methods: vec![method], seed, runs: 1, unseen, show: 0 }
     }
 
     /// Runs `agent` on every set of the pick's cases, as `eval --scenarios` does, and pools
@@ -84,23 +114,21 @@ impl Pick {
     pub(super) fn judge(&self, agent: &Learner, step: u64) -> Result<PickResult> {
         let pc = &self.cfg.train.pick;
         let evaluator = Evaluator::new(self.cfg.clone(), Some(agent)).keep_trajectories(false);
-        let mut rows = Vec::with_capacity(self.maps.len() * pc.unseen.len());
-        for map in &self.maps {
-            for &unseen in &pc.unseen {
-                let plan = EvalPlan { methods: vec![self.method], seed: pc.seed, runs: 1, unseen, show: 0 };
-                let eval = evaluator.scenarios(map.clone(), pc.scenarios, pc.min_distance, &plan)?;
-                let Some(s) = eval.report.methods.iter().find(|s| s.method == self.method) else {
-                    return Err(Error::internal(format!("the pick's evaluation has no {} row", self.method)));
-                };
-                rows.push(PickRow {
-                    map: map.name().to_string(),
-                    unseen,
-                    runs: s.runs,
-                    successes: s.successes,
-                    collisions: s.collisions,
-                    timeouts: s.timeouts,
-                });
-            }
+        let mut rows = Vec::with_capacity(self.sets.len());
+        for set in &self.sets {
+            let plan = Self::plan(self.method, pc.seed, set.unseen);
+            let eval = evaluator.scenarios_on(set.map.clone(), set.cases.clone(), &plan)?;
+            let Some(s) = eval.report.methods.iter().find(|s| s.method == self.method) else {
+                return Err(Error::internal(format!("the pick's evaluation has no {} row", self.method)));
+            };
+            rows.push(PickRow {
+                map: set.map.name().to_string(),
+                unseen: set.unseen,
+                runs: s.runs,
+                successes: s.successes,
+                collisions: s.collisions,
+                timeouts: s.timeouts,
+            });
         }
         let total = rows.iter().map(|r| r.runs).sum::<usize>().max(1) as f64;
         let rate = |f: fn(&PickRow) -> usize| rows.iter().map(f).sum::<usize>() as f64 / total;
