@@ -506,6 +506,16 @@ fn a_pick_that_cannot_run_is_refused_up_front_naming_the_key() {
         assert!(text.contains(named), "{section}: {text}");
         assert!(!out.join("checkpoint.bin").exists() && !out.join("config.toml").exists(), "{section}: wrote a run");
     }
+    // The checkpoint fingerprints the pick's maps: a resume after one was edited is refused.
+    let pick_map = dir.path().join("pick-map.toml");
+    std::fs::write(&pick_map, "name = \"p\"\nwidth = 10.0\nheight = 10.0\n").unwrap();
+    let body = small() + "[train.pick]\nmaps = [\"pick-map.toml\"]\nscenarios = 2\nunseen = [0]\nmin_distance = 2.0\n";
+    let path = experiment(dir.path(), &body);
+    let out = dir.path().join("edited");
+    run(&path, &out, false, |c| c.train.max_steps = 600).unwrap();
+    std::fs::write(&pick_map, "name = \"p\"\nwidth = 11.0\nheight = 10.0\n").unwrap();
+    let e = run(&path, &out, true, |_| {}).unwrap_err().to_string();
+    assert!(e.contains("pick maps differ"), "{e}");
     // Without periodic evaluations there is nothing to pick among.
     let body = small().replace("eval_interval = 600", "eval_interval = 0") + "[train.pick]\nmaps = [\"open.toml\"]\n";
     let e = ExperimentConfig::load(&experiment(dir.path(), &body)).unwrap_err().to_string();

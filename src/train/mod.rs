@@ -159,11 +159,10 @@ pub fn train(mut cfg: ExperimentConfig, config_path: &Path, opts: &RunOptions) -
     // The pick's maps load before anything is written, so a wrong one costs no run directory.
     let pick = pick::Pick::new(&cfg, config_path)?;
     let mut trainer = if opts.resume {
-        Trainer::resume(cfg, worlds, val_worlds, &opts.out)?
+        Trainer::resume(cfg, worlds, val_worlds, pick, &opts.out)?
     } else {
-        Trainer::fresh(cfg, worlds, val_worlds, &opts.out)?
+        Trainer::fresh(cfg, worlds, val_worlds, pick, &opts.out)?
     };
-    trainer.pick = pick;
     trainer.run(opts.quiet, opts.stop.as_deref())
 }
 
@@ -500,7 +499,7 @@ mod tests {
 
     fn run_with(cfg: &ExperimentConfig, path: &Path, out: &Path, fault: Option<(Fault, u64)>) -> Result<TrainSummary> {
         let worlds = load_train_worlds(cfg, path)?;
-        let mut t = Trainer::fresh(cfg.clone(), worlds.clone(), worlds, out)?;
+        let mut t = Trainer::fresh(cfg.clone(), worlds.clone(), worlds, None, out)?;
         t.fault = fault;
         t.run(true, None)
     }
@@ -559,7 +558,8 @@ mod tests {
         // The kept checkpoint resumes (no fault now) to the end of the run.
         let out = dir.path().join("WeightsBeforeCheckpoint");
         let worlds = load_train_worlds(&cfg, &path).unwrap();
-        let summary = Trainer::resume(cfg.clone(), worlds.clone(), worlds, &out).unwrap().run(true, None).unwrap();
+        let summary =
+            Trainer::resume(cfg.clone(), worlds.clone(), worlds, None, &out).unwrap().run(true, None).unwrap();
         assert_eq!(summary.steps, 1200);
         Agent::load(&out.join(BEST_FILE), 11, &cfg.agent).unwrap().check_finite().unwrap();
     }

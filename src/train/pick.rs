@@ -50,6 +50,7 @@ struct PickSet {
 pub(super) struct Pick {
     /// The experiment with the evaluation sections of `train.pick.set` (on the defaults).
     cfg: ExperimentConfig,
+    maps: Vec<Arc<World>>,
     sets: Vec<PickSet>,
     method: Method,
 }
@@ -101,7 +102,13 @@ impl Pick {
                 sets.push(PickSet { map: map.clone(), unseen, cases });
             }
         }
-        Ok(Some(Self { cfg: judged, sets, method }))
+        Ok(Some(Self { cfg: judged, maps, sets, method }))
+    }
+
+    /// The pick's maps, in the order of `train.pick.maps` (their fingerprints go into the
+    /// checkpoint, so a resume on edited ones is refused).
+    pub(super) fn maps(&self) -> &[Arc<World>] {
+        &self.maps
     }
 
     /// What `eval --seed seed --unseen unseen --methods METHOD --scenarios N` plans.

@@ -8,6 +8,7 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use super::logs::{Interval, truncate_logs};
+use super::pick::Pick;
 use super::{
     StopReason,
     escape::{Escape, EscapeSlot},
@@ -265,10 +266,21 @@ fn read_guide(bundle: &Bundle, path: &Path, cfg: &ExperimentConfig, obs_dim: usi
 
 /// The maps' fingerprints a checkpoint keeps: the training maps', then the validation maps'
 /// when they are configured apart (so runs without them keep their old fingerprints).
-fn fingerprints(cfg: &ExperimentConfig, worlds: &[Arc<World>], val_worlds: &[Arc<World>]) -> Vec<u32> {
+/// The fingerprints a checkpoint keeps of the maps a run reads: training, validation (when
+/// configured) and `[train.pick]`'s (when on), so a resume on edited maps is refused. A run
+/// without validation maps or pick keeps the training maps' alone, as before either existed.
+fn fingerprints(
+    cfg: &ExperimentConfig,
+    worlds: &[Arc<World>],
+    val_worlds: &[Arc<World>],
+    pick: Option<&Pick>,
+) -> Vec<u32> {
     let mut f = map_fingerprints(worlds);
     if cfg.map.has_validation() {
         f.extend(map_fingerprints(val_worlds));
+    }
+    if let Some(p) = pick {
+        f.extend(map_fingerprints(p.maps()));
     }
     f
 }
@@ -298,6 +310,7 @@ struct Parts {
     envs: VecEnv,
     state: TrainState,
     eval_set: Vec<EvalCase>,
+    pick: Option<Pick>,
 }
 
 /// Everything the loop mutates.
@@ -322,7 +335,7 @@ pub(super) struct Trainer {
     /// What a resume repaired in the logs, for the summary.
     pub(super) repairs: Vec<String>,
     /// `[train.pick]`, when on: what picks `best.bin` instead of the evaluation set.
-    pub(super) pick: Option<super::pick::Pick>,
+    pub(super) pick: Option<Pick>,
     /// The exclusive lock on `out`, held for the trainer's lifetime.
     pub(super) _lock: DirLock,
     /// Test builds only: a fault to inject and the step from which it is due.
@@ -335,6 +348,7 @@ impl Trainer {
         cfg: ExperimentConfig,
         worlds: Vec<Arc<World>>,
         val_worlds: Vec<Arc<World>>,
+        pick: Option<Pick>,
         out: &Path,
     ) -> Result<Self> {
         if out.join(CHECKPOINT_FILE).exists() {
@@ -377,13 +391,13 @@ impl Trainer {
             last_eval: None,
             best_eval: None,
             interval: Interval::default(),
-            maps: fingerprints(&cfg, &worlds, &val_worlds),
+            maps: fingerprints(&cfg, &worlds, &val_worlds, pick.as_ref()),
         };
         write_atomic(&out.join(CONFIG_FILE), config_to_toml(&cfg)?.as_bytes())?;
         for log in run_logs(cfg.train.pick.enabled()) {
             write_atomic(&out.join(log.name), format!("{}\n", log.header()).as_bytes())?;
         }
-        let parts = Parts { agent, replay, priorities, guide, noise, escape, envs, state, eval_set };
+        let parts = Parts { agent, replay, priorities, guide, noise, escape, envs, state, eval_set, pick };
         Ok(Self::assemble(cfg, val_worlds, parts, out, Vec::new(), lock))
     }
 
@@ -396,7 +410,7 @@ impl Trainer {
         repairs: Vec<String>,
         lock: DirLock,
     ) -> Self {
-        let Parts { agent, replay, priorities, guide, noise, escape, envs, state, eval_set } = parts;
+        let Parts { agent, replay, priorities, guide, noise, escape, envs, state, eval_set, pick } = parts;
         let robot = DiffDrive::new(cfg.robot.clone());
         let shield = TrainShield::new(&cfg.train.shield, &cfg.dwa, &robot, &cfg.lidar);
         Self {
@@ -414,7 +428,7 @@ impl Trainer {
             eval_set,
             out: out.to_path_buf(),
             repairs,
-            pick: None,
+            pick,
             _lock: lock,
             #[cfg(test)]
             fault: None,
@@ -446,6 +460,7 @@ impl Trainer {
         cfg: ExperimentConfig,
         worlds: Vec<Arc<World>>,
         val_worlds: Vec<Arc<World>>,
+        pick: Option<Pick>,
         out: &Path,
     ) -> Result<Self> {
         let lock = DirLock::acquire(out, "train")?;
@@ -468,10 +483,10 @@ impl Trainer {
         }
         let state: TrainState = serde_json::from_slice(state_bytes)
             .map_err(|e| Error::checkpoint(&path, format!("part train.state does not parse: {e}")))?;
-        if state.maps != fingerprints(&cfg, &worlds, &val_worlds) {
+        if state.maps != fingerprints(&cfg, &worlds, &val_worlds, pick.as_ref()) {
             return Err(Error::checkpoint(
                 &path,
-                "the training or validation maps differ from the ones this run was trained on (a map file was edited, a path now points elsewhere, or a folder holds other maps); an exact resume needs the same maps",
+                "the training, validation or pick maps differ from the ones this run was trained on (a map file was edited, a path now points elsewhere, or a folder holds other maps); an exact resume needs the same maps",
             ));
         }
         let (replay, priorities) = read_replay(&bundle, &path, &cfg.agent, obs_dim)?;
@@ -490,7 +505,7 @@ impl Trainer {
         let eval_set = eval_scenarios(&cfg, &val_worlds)?;
         let mut repairs = adjusted;
         repairs.extend(truncate_logs(out, state.steps, &run_logs(cfg.train.pick.enabled()))?);
-        let parts = Parts { agent, replay, priorities, guide, noise, escape, envs, state, eval_set };
+        let parts = Parts { agent, replay, priorities, guide, noise, escape, envs, state, eval_set, pick };
         Ok(Self::assemble(cfg, val_worlds, parts, out, repairs, lock))
     }
 
