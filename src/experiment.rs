@@ -178,6 +178,21 @@ fn load_worlds(
     key: &str,
     config_path: &Path,
 ) -> Result<Vec<Arc<World>>> {
+    let mut worlds = load_map_list(list, key, config_path)?;
+    let mut jobs = Vec::new();
+    for spec in families {
+        let kind = spec.world_kind().map_err(|e| Error::Usage(format!("{}: {key}: {e}", config_path.display())))?;
+        let params = spec.params(cfg.robot.radius);
+        jobs.extend(spec.seed_range().map(|seed| (kind, seed, params.clone(), spec.world_name(seed))));
+    }
+    worlds.extend(generate_all(&jobs)?);
+    Ok(worlds)
+}
+
+/// The maps of `list`, a list of the config file `config_path` under `key`: files (relative
+/// to the config file), folders of them (every map inside, by name) and built-in names. Fails
+/// naming the key and the entry when one does not exist or a folder holds no map.
+pub fn load_map_list(list: &[String], key: &str, config_path: &Path) -> Result<Vec<Arc<World>>> {
     let mut worlds = Vec::new();
     for entry in list {
         let p = resolve_relative(config_path, entry);
@@ -194,17 +209,17 @@ fn load_worlds(
             for f in files {
                 worlds.push(Arc::new(load_map(&f)?.world));
             }
+        } else if !p.exists() && crate::sim::maps::builtin_map(entry).is_none() {
+            return Err(Error::Usage(format!(
+                "{}: {key} names {}, which does not exist and is no built-in map (fe, se): fix the path (relative to \
+                 the config file)",
+                config_path.display(),
+                p.display()
+            )));
         } else {
             worlds.push(Arc::new(load_map(&p)?.world));
         }
     }
-    let mut jobs = Vec::new();
-    for spec in families {
-        let kind = spec.world_kind().map_err(|e| Error::Usage(format!("{}: {key}: {e}", config_path.display())))?;
-        let params = spec.params(cfg.robot.radius);
-        jobs.extend(spec.seed_range().map(|seed| (kind, seed, params.clone(), spec.world_name(seed))));
-    }
-    worlds.extend(generate_all(&jobs)?);
     Ok(worlds)
 }
 

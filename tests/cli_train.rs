@@ -15,7 +15,7 @@ fn train_refuses_bad_input() {
     let unknown = write(d, "unknown.toml", "[train]\nmax_step = 10\n");
     fails_with(&["train", "--config", &unknown], &["unknown.toml", "max_step"]);
     let nomap = write(d, "nomap.toml", "[map]\ntrain = [\"nowhere.toml\"]\n");
-    fails_with(&["train", "--config", &nomap], &["nowhere.toml", "cannot read"]);
+    fails_with(&["train", "--config", &nomap], &["nomap.toml", "map.train", "nowhere.toml", "does not exist"]);
     let empty = d.join("empty");
     std::fs::create_dir_all(&empty).unwrap();
     fails_with(&["train", "--config", &bad, "--resume", empty.to_str().unwrap()], &["bad.toml"]);

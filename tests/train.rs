@@ -486,7 +486,7 @@ fn the_pick_keeps_the_policy_that_drives_best_as_eval_runs_it_and_changes_no_tra
 fn a_pick_that_cannot_run_is_refused_up_front_naming_the_key() {
     let dir = tempfile::tempdir().unwrap();
     let cases = [
-        ("maps = [\"nowhere.toml\"]", "nowhere.toml"),
+        ("maps = [\"nowhere.toml\"]", "train.pick.maps names"),
         ("maps = [\"open.toml\"]\nmethod = \"prm\"", "method"),
         ("maps = [\"open.toml\"]\nset = [\"lidar.beams=24\"]", "train.pick.set"),
         ("maps = [\"open.toml\"]\nset = [\"nav.switch_radius=-1\"]", "nav.switch_radius"),

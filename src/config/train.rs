@@ -259,8 +259,9 @@ pub const MAX_PICK_CASES: usize = 100_000;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PickConfig {
-    /// Maps the cases are drawn on: files relative to the experiment file, or the built-in
-    /// names `fe` and `se` (default none: the pick is off and training's validation picks).
+    /// Maps the cases are drawn on: files relative to the experiment file, folders of them, or
+    /// the built-in names `fe` and `se`, as `[map] train` names them (default none: the pick
+    /// is off and training's validation picks).
     pub maps: Vec<String>,
     /// The method the policy is judged by (default `prm-ddpg`).
     pub method: PickMethod,

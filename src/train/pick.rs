@@ -8,12 +8,11 @@
 
 use std::sync::Arc;
 
-use crate::config::{ExperimentConfig, resolve_relative, take_eval_sections};
+use crate::config::{ExperimentConfig, take_eval_sections};
 use crate::error::{Error, Result};
 use crate::eval::{Case, EvalPlan, Evaluator, Method};
-use crate::experiment::EvalPoint;
+use crate::experiment::{EvalPoint, load_map_list};
 use crate::rl::Learner;
-use crate::sim::maps::load_map;
 use crate::sim::world::World;
 use crate::validate::Validate;
 
@@ -73,17 +72,7 @@ impl Pick {
         judged.validate().map_err(|e| {
             Error::Usage(format!("{}: train.pick.set makes settings that do not validate: {e}", config_path.display()))
         })?;
-        let maps = pc
-            .maps
-            .iter()
-            .map(|m| {
-                let path = resolve_relative(config_path, m);
-                load_map(&path).map(|map| Arc::new(map.world)).map_err(|e| match e {
-                    Error::Usage(message) => Error::Usage(format!("train.pick.maps: {message}")),
-                    other => other,
-                })
-            })
-            .collect::<Result<Vec<_>>>()?;
+        let maps = load_map_list(&pc.maps, "train.pick.maps", config_path)?;
         // Drawn here, so a map that cannot supply them is refused before training starts,
         // and each evaluation drives them without solving their shortest paths again.
         let drawer = Evaluator::new(judged.clone(), None);
