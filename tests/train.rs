@@ -492,6 +492,7 @@ fn a_pick_that_cannot_run_is_refused_up_front_naming_the_key() {
         ("maps = [\"open.toml\"]\nset = [\"nav.switch_radius=-1\"]", "nav.switch_radius"),
         ("maps = [\"open.toml\"]\nunseen = []", "train.pick.unseen"),
         ("maps = [\"open.toml\"]\nscenarios = 0", "train.pick.scenarios"),
+        ("maps = [\"open.toml\", \"open.toml\"]", "two maps named `open`"),
         // The open map's diagonal is 14.1 m: no case can be drawn.
         ("maps = [\"open.toml\"]\nmin_distance = 20.0", "train.pick (map open, 0 unseen)"),
     ];

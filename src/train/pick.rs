@@ -73,6 +73,17 @@ impl Pick {
             Error::Usage(format!("{}: train.pick.set makes settings that do not validate: {e}", config_path.display()))
         })?;
         let maps = load_map_list(&pc.maps, "train.pick.maps", config_path)?;
+        // `pick.csv` names each set by its map's name: two maps of one name could not be told apart.
+        for (i, map) in maps.iter().enumerate() {
+            if maps[..i].iter().any(|m| m.name() == map.name()) {
+                return Err(Error::Usage(format!(
+                    "{}: train.pick.maps lists two maps named `{}`: list each map once, or give them \
+                     different `name`s (pick.csv tells the sets apart by name)",
+                    config_path.display(),
+                    map.name()
+                )));
+            }
+        }
         // Drawn here, so a map that cannot supply them is refused before training starts,
         // and each evaluation drives them without solving their shortest paths again.
         let drawer = Evaluator::new(judged.clone(), None);
