@@ -78,7 +78,8 @@ impl Pick {
             if maps[..i].iter().any(|m| m.name() == map.name()) {
                 return Err(Error::Usage(format!(
                     "{}: train.pick.maps lists two maps named `{}`: list each map once, or give them \
-                     different `name`s (pick.csv tells the sets apart by name)",
+                     different names (a TOML map's `name`, a ROS map's file name; pick.csv tells the \
+                     sets apart by name)",
                     config_path.display(),
                     map.name()
                 )));
