@@ -31,10 +31,12 @@ fn run(
     train(cfg, cfg_path, &RunOptions { out: out.to_path_buf(), resume, quiet: true, stop: None })
 }
 
-/// SMALL with both training curricula that carry state across steps: failed episodes retried
-/// and escape exploration.
+/// SMALL with the training curricula that carry state across steps or depend on the step
+/// count: failed episodes retried, escape exploration, and unseen obstacles whose most per
+/// episode climbs from 1 to 3 over 1,000 steps (so across a resume at 600).
 fn small_with_curricula() -> String {
-    small().replace("[env]", "retry_failed = 0.5\n[env]") + "[train.escape]\nwindow = 20\nsteps = 10\n"
+    small().replace("[env]", "retry_failed = 0.5\nunseen = 3\nunseen_ramp_steps = 1000\n[env]")
+        + "[train.escape]\nwindow = 20\nsteps = 10\n"
 }
 
 #[test]
@@ -71,6 +73,7 @@ fn resume_continues_bit_for_bit_and_runs_reproduce() {
     let e = dir.path().join("e");
     run(&cfg, &e, false, |c| {
         c.scenario.retry_failed = 0.0;
+        c.scenario.unseen_ramp_steps = 0;
         c.train.escape.window = 0;
     })
     .unwrap();

@@ -64,6 +64,12 @@ pub struct ScenarioConfig {
     /// Fraction of episodes with unseen obstacles when `unseen` > 0; the others run on the map
     /// as it is, so plain point-to-point episodes stay in the mix. Default 0.5.
     pub unseen_share: Real,
+    /// Training curriculum on obstacle density: the environment steps over which the most
+    /// unseen obstacles a training episode may draw grows from 1 to `unseen`, in equal stages
+    /// ([`ScenarioConfig::unseen_at`]), so the policy meets crowded routes after it has learnt
+    /// to pass one obstacle. Evaluation sets drawn during training keep `unseen` throughout.
+    /// Default 0: `unseen` from the first step.
+    pub unseen_ramp_steps: u64,
     /// How an environment picks its next training map at a reset: `"turn"` (the next one in the
     /// list, the default) or `"random"` (a uniform draw: with hundreds of generated worlds,
     /// turns would show each environment only a stretch of the list).
@@ -104,6 +110,7 @@ impl Default for ScenarioConfig {
             in_sight: 0.0,
             unseen: 0,
             unseen_share: 0.5,
+            unseen_ramp_steps: 0,
             map_order: MapOrder::Turn,
             route_share: 0.0,
         }
@@ -128,6 +135,17 @@ impl Validate for ScenarioConfig {
         }
         validate::count_in_range("scenario.unseen", self.unseen, 0, MAX_TRAINING_UNSEEN)?;
         validate::in_range("scenario.unseen_share", self.unseen_share, 0.0, 1.0)?;
+        if self.unseen_ramp_steps > 0 && self.unseen < 2 {
+            return Err(FieldError::new(
+                "scenario.unseen_ramp_steps",
+                self.unseen_ramp_steps,
+                format!(
+                    "ramps the unseen obstacle count from 1 to scenario.unseen, which is {}: set \
+                     scenario.unseen to 2 or more, or the ramp to 0",
+                    self.unseen
+                ),
+            ));
+        }
         validate::in_range("scenario.route_share", self.route_share, 0.0, 1.0)?;
         if self.max_distance < self.min_distance {
             return Err(FieldError::new(
@@ -154,7 +172,20 @@ impl ScenarioConfig {
     /// (`in_sight` stays: it defines the task, not a curriculum; routes are driven by `eval`'s
     /// own methods, so `route_share` goes.)
     pub fn uniform(&self) -> Self {
-        Self { out_of_sight: 0.0, retry_failed: 0.0, route_share: 0.0, ..self.clone() }
+        Self { out_of_sight: 0.0, retry_failed: 0.0, route_share: 0.0, unseen_ramp_steps: 0, ..self.clone() }
+    }
+
+    /// The most unseen obstacles a training episode that starts after `steps` environment
+    /// steps may draw: `unseen`, or with `unseen_ramp_steps` a count that climbs from 1 in
+    /// `unseen` equal stages of the ramp (1 obstacle in the first stage, `unseen` from the
+    /// ramp's end on). A function of the step count alone, so a resumed run draws as the
+    /// uninterrupted one.
+    pub fn unseen_at(&self, steps: u64) -> usize {
+        if self.unseen_ramp_steps == 0 || self.unseen == 0 || steps >= self.unseen_ramp_steps {
+            return self.unseen;
+        }
+        let stage = (u128::from(steps) * self.unseen as u128 / u128::from(self.unseen_ramp_steps)) as usize;
+        (stage + 1).min(self.unseen)
     }
 
     /// The draw of a route episode's start and goal: no in-sight or hidden share, since the
@@ -311,6 +342,19 @@ mod tests {
         let v = hidden_share(&half_seen);
         assert!(v > 0.0 && v < base - 0.15, "half the draws in sight: {v} hidden against {base}");
         assert!(ScenarioConfig { in_sight: 0.6, out_of_sight: 0.5, ..ScenarioConfig::default() }.validate().is_err());
+    }
+
+    #[test]
+    fn the_unseen_ramp_climbs_in_equal_stages_and_uniform_drops_it() {
+        let flat = ScenarioConfig { unseen: 5, ..ScenarioConfig::default() };
+        assert_eq!(flat.unseen_at(0), 5);
+        let ramp = ScenarioConfig { unseen_ramp_steps: 500, ..flat.clone() };
+        let counts: Vec<usize> = [0, 99, 100, 250, 499, 500, 10_000].iter().map(|&t| ramp.unseen_at(t)).collect();
+        assert_eq!(counts, [1, 1, 2, 3, 5, 5, 5]);
+        assert_eq!(ramp.uniform().unseen_at(0), 5, "evaluation draws keep the full count");
+        assert!(ramp.validate().is_ok());
+        let err = ScenarioConfig { unseen: 1, ..ramp }.validate().unwrap_err().to_string();
+        assert!(err.contains("scenario.unseen_ramp_steps") && err.contains("scenario.unseen to 2"), "{err}");
     }
 
     #[test]

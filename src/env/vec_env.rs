@@ -86,6 +86,9 @@ pub struct VecEnv {
     files_draw: Option<(usize, f64)>,
     /// Route episodes ([`VecEnv::with_routes`]); `None`: every episode runs point to point.
     routes: Option<RouteTraining>,
+    /// Environment steps trained so far ([`VecEnv::set_steps`]), which a curriculum on the
+    /// unseen obstacle count (`scenario.unseen_ramp_steps`) reads at each reset.
+    steps: u64,
 }
 
 impl VecEnv {
@@ -142,6 +145,7 @@ impl VecEnv {
             next_obs: vec![0.0; n_envs * obs_dim],
             files_draw: None,
             routes: None,
+            steps: 0,
         };
         for i in 0..n_envs {
             v.reset_env(i, false)?;
@@ -167,7 +171,7 @@ impl VecEnv {
                     radius,
                     &s.start.position(),
                     &s.goal,
-                    self.scenario.unseen,
+                    self.scenario.unseen_at(self.steps),
                     self.scenario.unseen_share,
                     &mut slot.scenario_rng,
                 )?;
@@ -190,6 +194,14 @@ impl VecEnv {
         self.envs[i].reset(s.start, goal);
         self.envs[i].observe(&mut self.obs[i * self.obs_dim..(i + 1) * self.obs_dim]);
         Ok(())
+    }
+
+    /// Tells the environments how many steps training has taken, so episodes that start from
+    /// now on draw as many unseen obstacles as `scenario.unseen_ramp_steps` allows by then.
+    /// The trainer sets it before every step; it is not part of [`VecEnvState`], since a
+    /// resumed trainer sets it again from its own count.
+    pub fn set_steps(&mut self, steps: u64) {
+        self.steps = steps;
     }
 
     /// Moves environment `i`'s route on to the waypoint the follower's rule picks from `pos`
@@ -405,6 +417,11 @@ mod tests {
 
     /// Two environments on FE whose episodes end by the step limit after 3 steps.
     fn vec_env(retry_failed: f64) -> VecEnv {
+        with_scenario(ScenarioConfig { retry_failed, ..ScenarioConfig::default() })
+    }
+
+    /// Two environments on FE drawing from `scenario`, ending by the step limit after 3 steps.
+    fn with_scenario(scenario: ScenarioConfig) -> VecEnv {
         let world = Arc::new(crate::sim::maps::load_map(std::path::Path::new("fe")).unwrap().world);
         VecEnv::new(
             vec![world],
@@ -412,7 +429,7 @@ mod tests {
             Lidar::new(LidarConfig::default()),
             EnvConfig { max_steps: 3, ..EnvConfig::default() },
             RewardConfig::default(),
-            ScenarioConfig { retry_failed, ..ScenarioConfig::default() },
+            scenario,
             2,
             9,
         )
@@ -441,5 +458,27 @@ mod tests {
         assert!(never.windows(2).all(|w| w[0] != w[1]), "retry 0 draws anew: {never:?}");
         // Without retries the first scenarios are what the plain stream gives.
         assert_eq!(always[0], never[0]);
+    }
+
+    #[test]
+    fn the_unseen_ramp_holds_early_episodes_to_one_obstacle() {
+        // Every episode has unseen obstacles (share 1), up to 4 of them.
+        let scenario = ScenarioConfig { unseen: 4, unseen_share: 1.0, ..ScenarioConfig::default() };
+        let most_per_episode = |mut v: VecEnv, steps: u64| {
+            let (mut results, mut finished) = (Vec::new(), Vec::new());
+            let mut most = 0;
+            for _ in 0..12 {
+                v.set_steps(steps);
+                for _ in 0..3 {
+                    v.step(&[-1.0, 0.0, -1.0, 0.0], &mut results, &mut finished).unwrap();
+                }
+                most = most.max(v.slots.iter().map(|s| s.unseen.len()).max().unwrap_or(0));
+            }
+            most
+        };
+        let ramp = ScenarioConfig { unseen_ramp_steps: 1_000_000, ..scenario.clone() };
+        assert_eq!(most_per_episode(with_scenario(ramp.clone()), 0), 1, "the ramp's first stage");
+        assert!(most_per_episode(with_scenario(ramp), 1_000_000) > 1, "the ramp's end allows 4");
+        assert!(most_per_episode(with_scenario(scenario), 0) > 1, "without a ramp, up to 4 at once");
     }
 }

@@ -247,6 +247,7 @@ impl Trainer {
             } else {
                 &actions
             };
+            self.envs.set_steps(self.state.steps);
             self.envs.step(driven, &mut results, &mut finished)?;
             if self.escape.enabled() {
                 for (i, env) in self.envs.envs().iter().enumerate() {
