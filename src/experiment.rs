@@ -326,6 +326,64 @@ pub fn map_fingerprints(worlds: &[Arc<World>]) -> Vec<u32> {
         .collect()
 }
 
+/// One policy file of [`load_policies`]: where it is and the training step it was saved at.
+#[derive(Debug, Clone)]
+pub struct LoadedPolicy {
+    /// The file read (a directory resolved by [`resolve_policy`]).
+    pub file: PathBuf,
+    /// Its training step, when the file says.
+    pub step: Option<u64>,
+}
+
+/// Loads the policies `paths` name (run directories, checkpoint directories or policy files)
+/// to drive together as an ensemble ([`crate::rl::Policy::ensemble`]), with the config of the
+/// first. Every other one must observe and act the same way (the same task, robot, lidar and
+/// observation settings, and algorithm), since one environment feeds them all; a policy that
+/// differs is refused naming its file and the first section that differs.
+pub fn load_policies(paths: &[PathBuf]) -> Result<(Vec<Learner>, ExperimentConfig, Vec<LoadedPolicy>)> {
+    let mut learners = Vec::with_capacity(paths.len());
+    let mut loaded = Vec::with_capacity(paths.len());
+    let mut first: Option<ExperimentConfig> = None;
+    for path in paths {
+        let file = resolve_policy(path)?;
+        let (learner, cfg, step) = load_policy_at(&file)?;
+        if let Some(f) = &first
+            && let Some(section) = observation_difference(f, &cfg)
+        {
+            return Err(Error::checkpoint(
+                &file,
+                format!(
+                    "its {section} differs from the first policy's ({}): an ensemble's policies must observe and \
+                     act alike (train them from one config with other seeds)",
+                    loaded.first().map_or_else(String::new, |l: &LoadedPolicy| l.file.display().to_string())
+                ),
+            ));
+        }
+        first.get_or_insert(cfg);
+        learners.push(learner);
+        loaded.push(LoadedPolicy { file, step });
+    }
+    let cfg = first.ok_or_else(|| Error::Usage("no policy to load: pass --checkpoint DIR".to_string()))?;
+    Ok((learners, cfg, loaded))
+}
+
+/// The first section in which `b` observes or acts unlike `a`, if any.
+fn observation_difference(a: &ExperimentConfig, b: &ExperimentConfig) -> Option<&'static str> {
+    if a.task != b.task {
+        Some("task")
+    } else if a.robot != b.robot {
+        Some("[robot] section")
+    } else if a.lidar != b.lidar {
+        Some("[lidar] section")
+    } else if a.env != b.env {
+        Some("[env] section")
+    } else if a.agent.algorithm != b.agent.algorithm {
+        Some("agent.algorithm")
+    } else {
+        None
+    }
+}
+
 /// The policy file `path` names: the file itself, or the first of [`POLICY_FILES`] in the
 /// directory.
 pub fn resolve_policy(path: &Path) -> Result<PathBuf> {

@@ -419,3 +419,45 @@ fn set_overrides_a_key_of_the_settings_and_refuses_what_eval_does_not_read() {
         &["turn_in_plac_deg", "turn_in_place_deg"],
     );
 }
+
+/// `--checkpoint` repeated drives the policies as one ensemble: a policy twice acts exactly as
+/// that policy alone (their mean is its action; the critic rule picks the first of equals), two
+/// different policies do not, and policies that observe differently, or `--ensemble` with one
+/// policy, are refused naming what to fix.
+#[test]
+fn an_ensemble_of_checkpoints_drives_as_one_policy() {
+    let dir = tempfile::tempdir().unwrap();
+    let generalist = concat!(env!("CARGO_MANIFEST_DIR"), "/checkpoints/generalist");
+    let careful = concat!(env!("CARGO_MANIFEST_DIR"), "/checkpoints/generalist-careful");
+    let records = |policies: &[&str], extra: &[&str], out: &str| {
+        let out = dir.path().join(out);
+        let mut args = vec!["eval", "--map", "se", "--scenarios", "3", "--unseen", "1", "--methods", "prm-ddpg,ddpg"];
+        for p in policies {
+            args.extend(["--checkpoint", p]);
+        }
+        args.extend(extra);
+        let text = succeeds(&[&args[..], &["--seed", "5", "--no-figures", "--out", out.to_str().unwrap()]].concat());
+        (text, json(&out, "results.json")["records"].clone())
+    };
+    let (_, alone) = records(&[generalist], &[], "alone");
+    let (text, twice) = records(&[generalist, generalist], &[], "twice");
+    assert!(text.contains("ensemble (mean) of 2 policies"), "{text}");
+    assert_eq!(twice, alone);
+    let (_, critic) = records(&[generalist, generalist], &["--ensemble", "critic"], "critic");
+    assert_eq!(critic, alone);
+    let (_, pair) = records(&[generalist, careful], &[], "pair");
+    assert_ne!(pair, alone);
+
+    let out = dir.path().join("refused");
+    let o = out.to_str().unwrap();
+    let base = ["--map", "fe", "--out", o];
+    fails_with(
+        &[&["eval", "--checkpoint", SHIPPED, "--checkpoint", generalist][..], &base].concat(),
+        &["generalist", "[lidar] section differs", "other seeds"],
+    );
+    fails_with(
+        &[&["eval", "--checkpoint", SHIPPED, "--ensemble", "critic"][..], &base].concat(),
+        &["--ensemble critic", "repeat --checkpoint"],
+    );
+    fails_with(&[&["eval", "--checkpoint", SHIPPED, "--ensemble", "vote"][..], &base].concat(), &["mean, critic"]);
+}

@@ -12,7 +12,8 @@ use crate::eval::{
     EvalPlan, Evaluator, Method, Outputs, SuiteOptions, run_suite as run_suite_on, suite_maps, write_outputs,
     write_suite,
 };
-use crate::experiment::{load_policy_at, resolve_policy};
+use crate::experiment::load_policies;
+use crate::rl::{Combine, Learner, Policy};
 use crate::sim::maps::load_map;
 use crate::validate::Validate;
 
@@ -20,9 +21,14 @@ use crate::validate::Validate;
 #[derive(Debug, Args)]
 pub struct EvalArgs {
     /// Policy to evaluate: a run directory of `train`, a checkpoint directory such as
-    /// checkpoints/ddpg-fe, or a policy file. Needed for prm-ddpg and ddpg.
+    /// checkpoints/ddpg-fe, or a policy file. Needed for prm-ddpg and ddpg. Repeat it to
+    /// drive several policies (seeds of one config) as one ensemble (see --ensemble).
     #[arg(long)]
-    pub checkpoint: Option<PathBuf>,
+    pub checkpoint: Vec<PathBuf>,
+    /// How an ensemble of several --checkpoint policies acts: `mean` (the mean of their
+    /// actions, the default) or `critic` (the action their critics value most).
+    #[arg(long)]
+    pub ensemble: Option<Combine>,
     /// Map file (.toml, ROS .yaml, Gazebo .world) or built-in name (fe, se).
     #[arg(long, required_unless_present = "suite")]
     pub map: Option<String>,
@@ -116,7 +122,7 @@ fn run_suite(
     suite: &std::path::Path,
     methods: Vec<Method>,
     cfg: ExperimentConfig,
-    agent: Option<crate::rl::Learner>,
+    agent: Option<Policy<'_>>,
     policy_radius: Option<f64>,
     policy_line: Option<String>,
 ) -> Result<()> {
@@ -149,7 +155,7 @@ fn run_suite(
     let panels = if args.no_figures { 0 } else { args.failure_panels };
     // A suite writes no trajectories.json: keep only the shown runs' poses and the failed runs
     // its contact sheet draws.
-    let evaluator = Evaluator::new(cfg, agent.as_ref()).keep_trajectories(false).keep_failures(panels);
+    let evaluator = Evaluator::with_policy(cfg, agent).keep_trajectories(false).keep_failures(panels);
     let suite_run = run_suite_on(&evaluator, &suite.display().to_string(), &maps, &plan, &opts)?;
     let written = write_suite(&suite_run, &out)?;
     let report = &suite_run.report;
@@ -185,39 +191,64 @@ fn slug(name: &str) -> String {
     if s.trim_matches('-').is_empty() { "map".to_string() } else { s }
 }
 
+/// The policies of `--checkpoint` (none without it) and the config they were trained with
+/// (the defaults without one), and the line that names them in the output.
+fn load_members(args: &EvalArgs) -> Result<(Vec<Learner>, ExperimentConfig, Option<String>)> {
+    if args.checkpoint.is_empty() {
+        return Ok((Vec::new(), ExperimentConfig::default(), None));
+    }
+    let (learners, cfg, loaded) = load_policies(&args.checkpoint).map_err(|e| match e {
+        Error::Checkpoint { path, message } => Error::Checkpoint {
+            path,
+            message: format!(
+                "{message}; this policy cannot be used: restore the file from a copy, or train again and pass the \
+                 new run directory"
+            ),
+        },
+        other => other,
+    })?;
+    let named: Vec<String> = loaded
+        .iter()
+        .map(|l| {
+            let at = l.step.map(|s| format!(", saved at training step {s}")).unwrap_or_default();
+            format!("{}{at}", l.file.display())
+        })
+        .collect();
+    let line = match named.as_slice() {
+        [one] => format!("policy {one}"),
+        many => {
+            format!("ensemble ({}) of {} policies: {}", args.ensemble.unwrap_or_default(), many.len(), many.join("; "))
+        }
+    };
+    Ok((learners, cfg, Some(line)))
+}
+
+/// The policy `eval` drives with: none, one learner, or an ensemble by `combine`.
+fn policy_of(learners: &[Learner], combine: Option<Combine>) -> Result<Option<Policy<'_>>> {
+    match (learners, combine) {
+        ([], _) => Ok(None),
+        ([_], Some(c)) => Err(Error::Usage(format!(
+            "--ensemble {c}: combines several policies: repeat --checkpoint with each of them, or leave --ensemble out"
+        ))),
+        (many, c) => Policy::ensemble(many, c.unwrap_or_default()).map(Some),
+    }
+}
+
 /// Runs `eval`.
 pub fn run(args: EvalArgs) -> Result<()> {
     let mut methods = Method::parse_list(&args.methods)?;
     // Printed with the results, after the files are written.
-    let mut policy_line = None;
-    let (agent, mut cfg) = match &args.checkpoint {
-        Some(path) => {
-            let file = resolve_policy(path)?;
-            let (agent, cfg, step) = load_policy_at(&file).map_err(|e| match e {
-                Error::Checkpoint { path, message } => Error::Checkpoint {
-                    path,
-                    message: format!(
-                        "{message}; this policy cannot be used: restore the file from a copy, or train again \
-                         and pass the new run directory"
-                    ),
-                },
-                other => other,
-            })?;
-            let at = step.map(|s| format!(", saved at training step {s}")).unwrap_or_default();
-            policy_line = Some(format!("policy {}{at}", file.display()));
-            (Some(agent), cfg)
-        }
-        None => (None, ExperimentConfig::default()),
-    };
+    let (learners, mut cfg, policy_line) = load_members(&args)?;
+    let agent = policy_of(&learners, args.ensemble)?;
     if cfg.task == crate::config::Task::Grid {
         return Err(Error::Usage(format!(
             "--checkpoint {}: holds a grid path-planning policy (task = \"grid\"), which moves between grid cells \
              and does not drive the robot: plan with it with `plan --planner dqn --checkpoint`",
-            args.checkpoint.as_ref().map_or_else(String::new, |p| p.display().to_string())
+            args.checkpoint.first().map_or_else(String::new, |p| p.display().to_string())
         )));
     }
-    if let Some(learner) = &agent {
-        let mapped = methods.iter().map(|m| m.for_policy(learner.algorithm())).collect::<Result<Vec<_>>>()?;
+    if let Some(policy) = &agent {
+        let mapped = methods.iter().map(|m| m.for_policy(policy.algorithm())).collect::<Result<Vec<_>>>()?;
         // prm-ddpg and prm-dqn both named map to one method: keep table order, drop repeats.
         methods = Method::ALL.into_iter().filter(|m| mapped.contains(m)).collect();
     }
@@ -242,7 +273,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     }
     if let Err(e) = cfg.validate() {
         // Name the file the offending value came from: the settings file when one was given.
-        return Err(match (&args.config, &args.checkpoint) {
+        return Err(match (&args.config, args.checkpoint.first()) {
             (Some(path), _) => e.in_file(path),
             (None, Some(ckpt)) => e.in_file(ckpt),
             (None, None) => Error::Usage(e.to_string()),
@@ -264,7 +295,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     check_out_dir(&out)?;
     let runs = args.runs.unwrap_or(DEFAULT_RUNS);
     let plan = EvalPlan { methods, seed: args.seed, runs, unseen: args.unseen, show: args.show };
-    let evaluator = Evaluator::new(cfg, agent.as_ref()).keep_trajectories(args.trajectories);
+    let evaluator = Evaluator::with_policy(cfg, agent).keep_trajectories(args.trajectories);
     let eval = match args.scenarios {
         Some(n) => {
             let min_distance = args.min_distance.unwrap_or(DEFAULT_MIN_DISTANCE);

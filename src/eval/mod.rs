@@ -34,7 +34,7 @@ use crate::experiment::make_env;
 use crate::planning::{
     Path, Planned, PlannerKind, plan_once, plan_prm_drivable, plan_relaxing, reference_path, widen_way,
 };
-use crate::rl::Learner;
+use crate::rl::{Learner, Policy};
 use crate::rng;
 use crate::sim::geometry::{Point, Real};
 use crate::sim::outcome::Outcome;
@@ -81,7 +81,7 @@ fn check_scenario_count(n: usize) -> Result<()> {
 /// policy it is training (`[train.pick]`) without copying it.
 pub struct Evaluator<'a> {
     cfg: ExperimentConfig,
-    agent: Option<&'a Learner>,
+    agent: Option<Policy<'a>>,
     robot: DiffDrive,
     /// Keep every run's poses in [`Evaluation::trajectories`] (for `trajectories.json`).
     keep_trajectories: bool,
@@ -93,8 +93,13 @@ impl<'a> Evaluator<'a> {
     /// An evaluator for the robot, lidar, planners and `[drive]` limits of `cfg`, driving with
     /// `agent` where a method needs the policy.
     pub fn new(cfg: ExperimentConfig, agent: Option<&'a Learner>) -> Self {
+        Self::with_policy(cfg, agent.map(Policy::single))
+    }
+
+    /// [`Evaluator::new`] driving with `policy`, one learner or an ensemble of several.
+    pub fn with_policy(cfg: ExperimentConfig, policy: Option<Policy<'a>>) -> Self {
         let robot = DiffDrive::new(cfg.robot.clone());
-        Self { cfg, agent, robot, keep_trajectories: true, keep_failures: 0 }
+        Self { cfg, agent: policy, robot, keep_trajectories: true, keep_failures: 0 }
     }
 
     /// Whether to keep every run's poses (default true). Without them an evaluation holds only
@@ -508,7 +513,7 @@ impl<'a> Evaluator<'a> {
     fn edge_drivable(
         &self,
         cfg: &ExperimentConfig,
-        agent: &Learner,
+        agent: Policy<'_>,
         known: &Arc<World>,
         a: &Point,
         b: &Point,
@@ -650,11 +655,11 @@ impl<'a> Evaluator<'a> {
 }
 
 /// The policy as a local controller: one deterministic action per observation.
-fn policy_controller(agent: &Learner, obs_dim: usize) -> PolicyController<impl FnMut(&[f32]) -> Result<[f32; 2]> + '_> {
-    PolicyController::new(obs_dim, move |obs: &[f32]| {
-        let a = agent.act(obs, 1)?;
-        Ok([a[0], a[1]])
-    })
+fn policy_controller(
+    agent: Policy<'_>,
+    obs_dim: usize,
+) -> PolicyController<impl FnMut(&[f32]) -> Result<[f32; 2]> + '_> {
+    PolicyController::new(obs_dim, move |obs: &[f32]| agent.act(obs))
 }
 
 fn angle_to(a: &Point, b: &Point) -> Real {

@@ -208,6 +208,32 @@ impl Agent {
         host(self.actor_infer.forward(x)) // [n, 2]
     }
 
+    /// The value of `n` observation-action pairs (row-major, `n * obs_dim` and `n * 2` values)
+    /// by the target critics, the smallest over them as in the TD target: the agent's own
+    /// judgement of an action, for an ensemble that picks among proposals
+    /// ([`crate::rl::ensemble::Combine::Critic`]). The targets, not the online critics, because
+    /// they live on the plain device and move slowly.
+    pub fn value(&self, obs: &[f32], actions: &[f32], n: usize) -> Result<Vec<f32>> {
+        let o = self.shape.obs_dim;
+        if obs.len() != n * o || actions.len() != n * ACTION_DIM {
+            return Err(Error::internal(format!(
+                "value: {} observation and {} action values for {n} pairs of {o} and {ACTION_DIM}",
+                obs.len(),
+                actions.len()
+            )));
+        }
+        if n == 0 {
+            return Ok(Vec::new());
+        }
+        let x = Tensor::<2>::from_data(TensorData::new(obs.to_vec(), [n, o]), &self.plain);
+        let a = Tensor::<2>::from_data(TensorData::new(actions.to_vec(), [n, ACTION_DIM]), &self.plain);
+        let mut q = self.critic_targets[0].forward(x.clone(), a.clone()); // [n, 1]
+        for target in &self.critic_targets[1..] {
+            q = q.min_pair(target.forward(x.clone(), a.clone()));
+        }
+        host(q)
+    }
+
     /// One DDPG/TD3 update on `batch` (see the module docs). On `Err` the networks that were
     /// not yet stepped are unchanged; the run should stop.
     pub fn update(&mut self, batch: &Batch) -> Result<UpdateStats> {
