@@ -5,7 +5,9 @@
 //! policies trained with exactly these settings.)
 //!
 //! `cargo run --release --example score_policy -- POLICY.bin [MAP] [N] [SEED] [STEPS]`
-//! (defaults: fe, 200, 2024, the policy's `env.max_steps`).
+//! (defaults: fe, 200, 2024, the policy's `env.max_steps`). POLICY may also be a checkpoint
+//! directory, an ensemble directory (`ensemble.toml`) or several policies joined by commas,
+//! which then drive as one ensemble (`eval --checkpoint`'s rules).
 //!
 //! Besides the rates it splits success by whether the goal is in line of sight of the start
 //! (the segment is free for the robot's radius), because that is where a memoryless policy
@@ -17,7 +19,8 @@ use std::path::Path;
 use std::sync::Arc;
 
 use prm_ddpg::env::{Outcome, outcome_rates, rollout_scenarios};
-use prm_ddpg::experiment::{load_policy, make_env};
+use prm_ddpg::experiment::{load_policies, make_env};
+use prm_ddpg::rl::Policy;
 use prm_ddpg::sim::maps::load_map;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -27,14 +30,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let map = args.get(1).map(String::as_str).unwrap_or("fe");
     let n: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(200);
     let seed: u64 = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(2024);
-    let (agent, cfg) = load_policy(Path::new(policy))?;
+    let paths: Vec<std::path::PathBuf> = policy.split(',').map(std::path::PathBuf::from).collect();
+    let loaded = load_policies(&paths)?;
+    let cfg = loaded.cfg;
+    let agent = Policy::ensemble(&loaded.learners, loaded.combine.unwrap_or_default())?;
     let steps: usize = args.get(4).map(|s| s.parse()).transpose()?.unwrap_or(cfg.env.max_steps);
     let world = Arc::new(load_map(Path::new(map))?.world);
     let mut rng = prm_ddpg::rng::stream(seed, "score-scenarios", 0);
     let draw = prm_ddpg::env::ScenarioConfig::default();
     let scenarios = draw.sample_many(&world, cfg.robot.radius, n, &mut rng)?;
     let rollouts =
-        rollout_scenarios(&make_env(&cfg, world.clone())?, &scenarios, steps, false, |o, k| agent.act(o, k))?;
+        rollout_scenarios(&make_env(&cfg, world.clone())?, &scenarios, steps, false, |o, k| agent.act_many(o, k))?;
     let (s, c, t) = outcome_rates(&rollouts);
     let mut times: Vec<f64> =
         rollouts.iter().filter(|r| r.outcome == Outcome::Arrived).map(|r| r.steps as f64 * cfg.robot.dt).collect();

@@ -13,9 +13,9 @@ use crate::env::route::{Following, RouteTraining};
 use crate::env::{NavEnv, Scenario, outcome_rates, rollout_following, rollout_scenarios, unseen};
 use crate::error::{Error, Result};
 use crate::io::{Bundle, crc32};
-use crate::rl::Learner;
+use crate::rl::{Combine, Learner};
 use crate::rng;
-use crate::run_dir::POLICY_FILES;
+use crate::run_dir::{ENSEMBLE_FILE, POLICY_FILES};
 use crate::sim::geometry::{Point, Real};
 use crate::sim::lidar::Lidar;
 use crate::sim::maps::{MAP_EXTENSIONS, load_map, maps_in_folder};
@@ -335,36 +335,115 @@ pub struct LoadedPolicy {
     pub step: Option<u64>,
 }
 
-/// Loads the policies `paths` name (run directories, checkpoint directories or policy files)
-/// to drive together as an ensemble ([`crate::rl::Policy::ensemble`]), with the config of the
-/// first. Every other one must observe and act the same way (the same task, robot, lidar and
-/// observation settings, and algorithm), since one environment feeds them all; a policy that
-/// differs is refused naming its file and the first section that differs.
-pub fn load_policies(paths: &[PathBuf]) -> Result<(Vec<Learner>, ExperimentConfig, Vec<LoadedPolicy>)> {
-    let mut learners = Vec::with_capacity(paths.len());
-    let mut loaded = Vec::with_capacity(paths.len());
-    let mut first: Option<ExperimentConfig> = None;
+/// What [`load_policies`] read.
+#[derive(Debug)]
+pub struct LoadedPolicies {
+    /// The policies, in the order given (an ensemble file's members in its order).
+    pub learners: Vec<Learner>,
+    /// The first policy's training config.
+    pub cfg: ExperimentConfig,
+    /// Each policy's file and step.
+    pub files: Vec<LoadedPolicy>,
+    /// The rule the first ensemble file names, if one was given.
+    pub combine: Option<Combine>,
+}
+
+/// `ensemble.toml` ([`ENSEMBLE_FILE`]): policies that drive together as one, shipped as one
+/// checkpoint directory.
+///
+/// ```toml
+/// members = ["seed-1.bin", "seed-2.bin", "seed-3.bin"]  # relative to this file
+/// combine = "critic"                                     # or "mean" (the default)
+/// ```
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnsembleFile {
+    /// The member policies: files, checkpoint or run directories, relative to the file.
+    pub members: Vec<PathBuf>,
+    /// How their actions become one.
+    #[serde(default)]
+    pub combine: Combine,
+}
+
+impl EnsembleFile {
+    /// Reads `path` and resolves its members against the file's directory; an empty list is
+    /// refused naming the field.
+    pub fn read(path: &Path) -> Result<Self> {
+        let text = crate::io::read_text_limited(path, crate::io::MAX_CONFIG_FILE_BYTES, "ensemble file")?;
+        let mut file: EnsembleFile = toml::from_str(&text).map_err(|e| Error::parse(path, e.to_string()))?;
+        if file.members.is_empty() {
+            return Err(Error::Invalid {
+                path: path.to_path_buf(),
+                field: crate::error::FieldError::new(
+                    "members",
+                    "[]",
+                    "must name at least one policy file (relative to this file)",
+                ),
+            });
+        }
+        // `join` keeps an absolute member as it is.
+        let dir = path.parent().unwrap_or(Path::new(""));
+        file.members = file.members.iter().map(|m| dir.join(m)).collect();
+        Ok(file)
+    }
+}
+
+/// The ensemble file of a checkpoint directory, when it has one.
+fn ensemble_file_in(path: &Path) -> Option<PathBuf> {
+    let file = path.join(ENSEMBLE_FILE);
+    (path.is_dir() && file.is_file()).then_some(file)
+}
+
+/// Loads the policies `paths` name (run directories, checkpoint directories or policy files;
+/// a directory with an [`ENSEMBLE_FILE`] stands for its members) to drive together as an
+/// ensemble ([`crate::rl::Policy::ensemble`]), with the config of the first, and the rule the
+/// ensemble file names (the first one's, when several are given). Every other policy must
+/// observe and act the same way (the same task, robot, lidar and observation settings, and
+/// algorithm), since one environment feeds them all; a policy that differs is refused naming
+/// its file and the first section that differs.
+pub fn load_policies(paths: &[PathBuf]) -> Result<LoadedPolicies> {
+    // Each policy path with the ensemble file that named it, if one did.
+    let mut files: Vec<(PathBuf, Option<PathBuf>)> = Vec::with_capacity(paths.len());
+    let mut combine = None;
     for path in paths {
-        let file = resolve_policy(path)?;
+        match ensemble_file_in(path) {
+            Some(list) => {
+                let ensemble = EnsembleFile::read(&list)?;
+                combine.get_or_insert(ensemble.combine);
+                files.extend(ensemble.members.into_iter().map(|m| (m, Some(list.clone()))));
+            }
+            None => files.push((path.clone(), None)),
+        }
+    }
+    let mut learners = Vec::with_capacity(files.len());
+    let mut loaded: Vec<LoadedPolicy> = Vec::with_capacity(files.len());
+    let mut first: Option<ExperimentConfig> = None;
+    for (path, list) in &files {
+        let file = resolve_policy(path).map_err(|e| match (list, e) {
+            (Some(list), Error::Checkpoint { message, .. }) => Error::Usage(format!(
+                "{}: members names {}: {message} (members are relative to the ensemble file)",
+                list.display(),
+                path.display()
+            )),
+            (_, e) => e,
+        })?;
         let (learner, cfg, step) = load_policy_at(&file)?;
-        if let Some(f) = &first
+        if let (Some(f), Some(head)) = (&first, loaded.first())
             && let Some(section) = observation_difference(f, &cfg)
         {
-            return Err(Error::checkpoint(
-                &file,
-                format!(
-                    "its {section} differs from the first policy's ({}): an ensemble's policies must observe and \
-                     act alike (train them from one config with other seeds)",
-                    loaded.first().map_or_else(String::new, |l: &LoadedPolicy| l.file.display().to_string())
-                ),
-            ));
+            return Err(Error::Usage(format!(
+                "policy {}: its {section} differs from the first policy's ({}): an ensemble's policies must \
+                 observe and act alike (train them from one config with other seeds)",
+                file.display(),
+                head.file.display()
+            )));
         }
         first.get_or_insert(cfg);
         learners.push(learner);
         loaded.push(LoadedPolicy { file, step });
     }
     let cfg = first.ok_or_else(|| Error::Usage("no policy to load: pass --checkpoint DIR".to_string()))?;
-    Ok((learners, cfg, loaded))
+    Ok(LoadedPolicies { learners, cfg, files: loaded, combine })
 }
 
 /// The first section in which `b` observes or acts unlike `a`, if any.
@@ -408,6 +487,14 @@ pub fn resolve_policy(path: &Path) -> Result<PathBuf> {
     }
     POLICY_FILES.iter().map(|f| path.join(f)).find(|p| p.is_file()).ok_or_else(|| Error::Checkpoint {
         path: path.to_path_buf(),
-        message: format!("holds none of {}: pass a run directory of `train` or a policy file", POLICY_FILES.join(", ")),
+        message: match ensemble_file_in(path) {
+            Some(_) => format!(
+                "holds an ensemble ({ENSEMBLE_FILE}), several policies that drive together: `eval` drives it; \
+                 elsewhere pass one of the policy files it names"
+            ),
+            None => {
+                format!("holds none of {}: pass a run directory of `train` or a policy file", POLICY_FILES.join(", "))
+            }
+        },
     })
 }

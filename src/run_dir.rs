@@ -39,6 +39,10 @@ pub const FINAL_EVAL_FILE: &str = "final_eval.json";
 /// best evaluated policy of a run, a run's latest checkpoint.
 pub const POLICY_FILES: [&str; 3] = [POLICY_FILE, BEST_FILE, CHECKPOINT_FILE];
 
+/// A checkpoint directory's list of policies that drive together as one ensemble
+/// ([`crate::experiment::EnsembleFile`]); `eval --checkpoint DIR` reads it when present.
+pub const ENSEMBLE_FILE: &str = "ensemble.toml";
+
 /// A CSV log of a run: its file name and its columns, in order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct LogFile {

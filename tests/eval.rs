@@ -441,12 +441,27 @@ fn an_ensemble_of_checkpoints_drives_as_one_policy() {
     };
     let (_, alone) = records(&[generalist], &[], "alone");
     let (text, twice) = records(&[generalist, generalist], &[], "twice");
-    assert!(text.contains("ensemble (mean) of 2 policies"), "{text}");
+    assert!(text.contains("ensemble (critic) of 2 policies"), "{text}");
     assert_eq!(twice, alone);
-    let (_, critic) = records(&[generalist, generalist], &["--ensemble", "critic"], "critic");
-    assert_eq!(critic, alone);
+    let (_, mean) = records(&[generalist, generalist], &["--ensemble", "mean"], "mean");
+    assert_eq!(mean, alone);
+    // The same as a shipped directory: ensemble.toml names the members and the rule.
+    let shipped = dir.path().join("shipped");
+    std::fs::create_dir(&shipped).unwrap();
+    std::fs::copy(format!("{generalist}/best.bin"), shipped.join("seed-1.bin")).unwrap();
+    let list = format!("members = [\"seed-1.bin\", \"{generalist}/best.bin\"]\ncombine = \"mean\"\n");
+    write(&shipped, "ensemble.toml", &list);
+    let (text, listed) = records(&[shipped.to_str().unwrap()], &[], "listed");
+    assert!(text.contains("ensemble (mean) of 2 policies") && text.contains("seed-1.bin"), "{text}");
+    assert_eq!(listed, alone);
     let (_, pair) = records(&[generalist, careful], &[], "pair");
     assert_ne!(pair, alone);
+    // The shipped ensemble loads from its directory and drives SE's own query to the goal.
+    let ensemble = concat!(env!("CARGO_MANIFEST_DIR"), "/checkpoints/generalist-ensemble");
+    let out = dir.path().join("ensemble");
+    let args = ["eval", "--checkpoint", ensemble, "--map", "se", "--methods", "prm-ddpg", "--runs", "1"];
+    let text = succeeds(&[&args[..], &["--no-figures", "--out", out.to_str().unwrap()]].concat());
+    assert!(text.contains("ensemble (critic) of 3 policies") && text.contains("| PRM-DDPG | 1/1 |"), "{text}");
 
     let out = dir.path().join("refused");
     let o = out.to_str().unwrap();
@@ -460,4 +475,22 @@ fn an_ensemble_of_checkpoints_drives_as_one_policy() {
         &["--ensemble critic", "repeat --checkpoint"],
     );
     fails_with(&[&["eval", "--checkpoint", SHIPPED, "--ensemble", "vote"][..], &base].concat(), &["mean, critic"]);
+    // A broken ensemble file names itself and what to fix; other commands say it is an ensemble.
+    let broken = dir.path().join("broken");
+    std::fs::create_dir(&broken).unwrap();
+    let ckpt = broken.to_str().unwrap();
+    for (body, needles) in [
+        ("memberz = [\"a.bin\"]\n", &["ensemble.toml", "memberz"][..]),
+        ("members = []\n", &["ensemble.toml", "members", "at least one"][..]),
+        ("members = [\"gone.bin\"]\n", &["gone.bin", "no such file"][..]),
+        ("members = [\"a.bin\"]\ncombine = \"vote\"\n", &["ensemble.toml", "vote"][..]),
+    ] {
+        write(&broken, "ensemble.toml", body);
+        fails_with(&[&["eval", "--checkpoint", ckpt][..], &base].concat(), needles);
+    }
+    let onnx = dir.path().join("a.onnx");
+    fails_with(
+        &["export", "--checkpoint", ckpt, "--format", "onnx", "--out", onnx.to_str().unwrap()],
+        &["ensemble.toml", "one of the policy files"],
+    );
 }

@@ -12,7 +12,7 @@ use crate::eval::{
     EvalPlan, Evaluator, Method, Outputs, SuiteOptions, run_suite as run_suite_on, suite_maps, write_outputs,
     write_suite,
 };
-use crate::experiment::load_policies;
+use crate::experiment::{LoadedPolicies, load_policies};
 use crate::rl::{Combine, Learner, Policy};
 use crate::sim::maps::load_map;
 use crate::validate::Validate;
@@ -26,7 +26,8 @@ pub struct EvalArgs {
     #[arg(long)]
     pub checkpoint: Vec<PathBuf>,
     /// How an ensemble of several --checkpoint policies acts: `mean` (the mean of their
-    /// actions, the default) or `critic` (the action their critics value most).
+    /// actions) or `critic` (the action their critics value most). Default: the rule a
+    /// checkpoint directory's ensemble.toml names, else `critic`.
     #[arg(long)]
     pub ensemble: Option<Combine>,
     /// Map file (.toml, ROS .yaml, Gazebo .world) or built-in name (fe, se).
@@ -191,13 +192,15 @@ fn slug(name: &str) -> String {
     if s.trim_matches('-').is_empty() { "map".to_string() } else { s }
 }
 
-/// The policies of `--checkpoint` (none without it) and the config they were trained with
-/// (the defaults without one), and the line that names them in the output.
-fn load_members(args: &EvalArgs) -> Result<(Vec<Learner>, ExperimentConfig, Option<String>)> {
+/// The policies of `--checkpoint` (none without it; then the default config), and the line
+/// that names them in the output.
+fn load_members(args: &EvalArgs) -> Result<(LoadedPolicies, Option<String>)> {
     if args.checkpoint.is_empty() {
-        return Ok((Vec::new(), ExperimentConfig::default(), None));
+        let none =
+            LoadedPolicies { learners: Vec::new(), cfg: ExperimentConfig::default(), files: Vec::new(), combine: None };
+        return Ok((none, None));
     }
-    let (learners, cfg, loaded) = load_policies(&args.checkpoint).map_err(|e| match e {
+    let loaded = load_policies(&args.checkpoint).map_err(|e| match e {
         Error::Checkpoint { path, message } => Error::Checkpoint {
             path,
             message: format!(
@@ -208,6 +211,7 @@ fn load_members(args: &EvalArgs) -> Result<(Vec<Learner>, ExperimentConfig, Opti
         other => other,
     })?;
     let named: Vec<String> = loaded
+        .files
         .iter()
         .map(|l| {
             let at = l.step.map(|s| format!(", saved at training step {s}")).unwrap_or_default();
@@ -216,21 +220,25 @@ fn load_members(args: &EvalArgs) -> Result<(Vec<Learner>, ExperimentConfig, Opti
         .collect();
     let line = match named.as_slice() {
         [one] => format!("policy {one}"),
-        many => {
-            format!("ensemble ({}) of {} policies: {}", args.ensemble.unwrap_or_default(), many.len(), many.join("; "))
-        }
+        many => format!(
+            "ensemble ({}) of {} policies: {}",
+            args.ensemble.or(loaded.combine).unwrap_or_default(),
+            many.len(),
+            many.join("; ")
+        ),
     };
-    Ok((learners, cfg, Some(line)))
+    Ok((loaded, Some(line)))
 }
 
-/// The policy `eval` drives with: none, one learner, or an ensemble by `combine`.
-fn policy_of(learners: &[Learner], combine: Option<Combine>) -> Result<Option<Policy<'_>>> {
-    match (learners, combine) {
+/// The policy `eval` drives with: none, one learner, or an ensemble by `--ensemble` (`asked`),
+/// else by the rule its ensemble file names (`listed`), else by [`Combine::default`].
+fn policy_of(learners: &[Learner], asked: Option<Combine>, listed: Option<Combine>) -> Result<Option<Policy<'_>>> {
+    match (learners, asked) {
         ([], _) => Ok(None),
         ([_], Some(c)) => Err(Error::Usage(format!(
             "--ensemble {c}: combines several policies: repeat --checkpoint with each of them, or leave --ensemble out"
         ))),
-        (many, c) => Policy::ensemble(many, c.unwrap_or_default()).map(Some),
+        (many, c) => Policy::ensemble(many, c.or(listed).unwrap_or_default()).map(Some),
     }
 }
 
@@ -238,8 +246,9 @@ fn policy_of(learners: &[Learner], combine: Option<Combine>) -> Result<Option<Po
 pub fn run(args: EvalArgs) -> Result<()> {
     let mut methods = Method::parse_list(&args.methods)?;
     // Printed with the results, after the files are written.
-    let (learners, mut cfg, policy_line) = load_members(&args)?;
-    let agent = policy_of(&learners, args.ensemble)?;
+    let (loaded, policy_line) = load_members(&args)?;
+    let mut cfg = loaded.cfg.clone();
+    let agent = policy_of(&loaded.learners, args.ensemble, loaded.combine)?;
     if cfg.task == crate::config::Task::Grid {
         return Err(Error::Usage(format!(
             "--checkpoint {}: holds a grid path-planning policy (task = \"grid\"), which moves between grid cells \

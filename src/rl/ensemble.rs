@@ -15,13 +15,16 @@ use crate::rl::config::Algorithm;
 use crate::rl::learner::Learner;
 
 /// How an ensemble's members' actions become one.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Combine {
     /// The mean of the members' actions (per component).
-    #[default]
     Mean,
     /// The member's action the members' critics value highest on average: one member's whole
-    /// manoeuvre, never a blend of two that would go between them.
+    /// manoeuvre, never a blend of two that would go between them. The default: on the
+    /// generated validation worlds with unseen obstacles it arrived more often than the mean
+    /// for both ensembles measured (docs/generalist.md, "Ensembles of training seeds").
+    #[default]
     Critic,
 }
 
@@ -66,7 +69,7 @@ pub struct Policy<'a> {
 impl<'a> Policy<'a> {
     /// The policy of one learner.
     pub fn single(learner: &'a Learner) -> Self {
-        Self { members: std::slice::from_ref(learner), combine: Combine::Mean }
+        Self { members: std::slice::from_ref(learner), combine: Combine::default() }
     }
 
     /// Several learners acting as one by `combine`. They must be DDPG (or TD3) learners: a
@@ -111,6 +114,22 @@ impl<'a> Policy<'a> {
             Combine::Mean => Ok(mean(&proposals)),
             Combine::Critic => self.most_valued(obs, &proposals),
         }
+    }
+
+    /// [`Policy::act`] for `n` observations stored row-major (`n * 2` values back), as
+    /// [`Learner::act`] takes them; one member acts on them all at once.
+    pub fn act_many(&self, obs: &[f32], n: usize) -> Result<Vec<f32>> {
+        if let [one] = self.members {
+            return one.act(obs, n);
+        }
+        if n == 0 || !obs.len().is_multiple_of(n) {
+            return Err(Error::internal(format!("act_many: {} observation values for {n} observations", obs.len())));
+        }
+        let mut out = Vec::with_capacity(2 * n);
+        for row in obs.chunks_exact(obs.len() / n) {
+            out.extend(self.act(row)?);
+        }
+        Ok(out)
     }
 
     /// The proposal with the highest mean value over the members' critics (the first of equals).
@@ -182,6 +201,18 @@ mod tests {
         let best = (0..3).max_by(|&a, &b| scores[a].total_cmp(&scores[b])).unwrap();
         let got = Policy::ensemble(&ls, Combine::Critic).unwrap().act(&obs).unwrap();
         assert_eq!(got, proposals[best], "scores {scores:?}");
+    }
+
+    #[test]
+    fn many_observations_act_as_each_alone() {
+        let ls = learners(&[7, 8]);
+        let obs = [0.1f32, 0.2, 0.3, 0.4, 0.5, -0.5, -0.4, -0.3, -0.2, -0.1];
+        for combine in Combine::ALL {
+            let p = Policy::ensemble(&ls, combine).unwrap();
+            let many = p.act_many(&obs, 2).unwrap();
+            let each: Vec<f32> = obs.chunks(OBS).flat_map(|o| p.act(o).unwrap()).collect();
+            assert_eq!(many, each, "{combine}");
+        }
     }
 
     #[test]
