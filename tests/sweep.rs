@@ -51,6 +51,24 @@ fn a_sweep_runs_its_grid_resumes_reports_and_emits() {
     }
     let csv = std::fs::read_to_string(out.join("report.csv")).unwrap();
     assert_eq!(csv.lines().count(), 5, "{csv}");
+    // Each setting's two seeds are listed as one ensemble, which eval drives.
+    let list = std::fs::read_to_string(out.join("agent.batch_size-16").join("ensemble.toml")).unwrap();
+    assert!(list.contains("seed-1/best.bin") && list.contains("seed-2/best.bin") && list.contains("critic"), "{list}");
+    let setting = out.join("agent.batch_size-16");
+    let e = d.join("ens");
+    let driven = succeeds(&[
+        "eval",
+        "--checkpoint",
+        setting.to_str().unwrap(),
+        "--map",
+        "fe",
+        "--methods",
+        "ddpg",
+        "--no-figures",
+        "--out",
+        e.to_str().unwrap(),
+    ]);
+    assert!(driven.contains("ensemble (critic) of 2 policies"), "{driven}");
     // Again: every run is skipped, none trained twice.
     let again = succeeds(&args);
     assert_eq!(again.matches("skipped").count(), 4, "{again}");

@@ -132,6 +132,9 @@ fn run_sweep(args: SweepRunArgs) -> Result<()> {
     };
     let ends = sweep::run_local(&manifest, out, &program, jobs, &say)?;
     let failed = ends.iter().filter(|e| !e.skipped && e.code != Some(0)).count();
+    for file in sweep::write_ensembles(&manifest, out)? {
+        super::say!("wrote {} (the setting's seeds as one policy for eval --checkpoint)", file.display())?;
+    }
     report(out, 0)?;
     if failed > 0 {
         return Err(Error::Usage(format!(

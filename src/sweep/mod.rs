@@ -23,8 +23,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{ExperimentConfig, Override, apply_overrides};
 use crate::error::{Error, Result};
+use crate::experiment::EnsembleFile;
 use crate::io::write_atomic;
-use crate::run_dir::CHECKPOINT_FILE;
+use crate::rl::Combine;
+use crate::run_dir::{BEST_FILE, CHECKPOINT_FILE, ENSEMBLE_FILE};
 
 /// The manifest of a sweep directory.
 pub const MANIFEST_FILE: &str = "sweep.json";
@@ -419,6 +421,36 @@ pub fn run_local(
     let mut ends = ends.into_inner().map_err(|_| Error::internal("a sweep thread panicked"))?;
     ends.sort_by_key(|(i, _)| *i);
     Ok(ends.into_iter().map(|(_, e)| e).collect())
+}
+
+/// Writes `DIR/<setting>/ensemble.toml` ([`ENSEMBLE_FILE`]) for every setting of this
+/// invocation whose seeds (two or more) have all finished, listing each seed's `best.bin` with
+/// the critic rule, so `eval --checkpoint DIR/<setting>` drives the setting's seeds as one
+/// policy (docs/generalist.md, "Ensembles of training seeds"). Returns the files written.
+pub fn write_ensembles(manifest: &Manifest, dir: &Path) -> Result<Vec<PathBuf>> {
+    let runs = selected(manifest)?;
+    let settings: BTreeSet<&str> = runs.iter().map(|r| r.setting.as_str()).collect();
+    let mut written = Vec::new();
+    for setting in settings {
+        let seeds: Vec<&SweepRun> = runs.iter().filter(|r| r.setting == setting).collect();
+        let finished =
+            seeds.iter().all(|r| run_state(r, dir) == RunState::Finished && r.dir(dir).join(BEST_FILE).is_file());
+        if seeds.len() < 2 || !finished {
+            continue;
+        }
+        let members: Vec<PathBuf> =
+            seeds.iter().map(|r| Path::new(&format!("seed-{}", r.seed)).join(BEST_FILE)).collect();
+        let list = EnsembleFile { members, combine: Combine::Critic };
+        let body = toml::to_string(&list).map_err(|e| Error::internal(format!("cannot write TOML: {e}")))?;
+        let text = format!(
+            "# The seeds of setting {setting} of this sweep as one policy: eval --checkpoint {}\n{body}",
+            dir.join(setting).display()
+        );
+        let file = dir.join(setting).join(ENSEMBLE_FILE);
+        write_atomic(&file, text.as_bytes())?;
+        written.push(file);
+    }
+    Ok(written)
 }
 
 fn run_one(manifest: &Manifest, run: &SweepRun, dir: &Path, program: &Path) -> Result<RunEnd> {
