@@ -54,20 +54,10 @@ fn a_sweep_runs_its_grid_resumes_reports_and_emits() {
     // Each setting's two seeds are listed as one ensemble, which eval drives.
     let list = std::fs::read_to_string(out.join("agent.batch_size-16").join("ensemble.toml")).unwrap();
     assert!(list.contains("seed-1/best.bin") && list.contains("seed-2/best.bin") && list.contains("critic"), "{list}");
-    let setting = out.join("agent.batch_size-16");
-    let e = d.join("ens");
-    let driven = succeeds(&[
-        "eval",
-        "--checkpoint",
-        setting.to_str().unwrap(),
-        "--map",
-        "fe",
-        "--methods",
-        "ddpg",
-        "--no-figures",
-        "--out",
-        e.to_str().unwrap(),
-    ]);
+    let (setting, e) = (out.join("agent.batch_size-16"), d.join("ens"));
+    let (s, o2) = (setting.to_str().unwrap(), e.to_str().unwrap());
+    let driven =
+        succeeds(&["eval", "--checkpoint", s, "--map", "fe", "--methods", "ddpg", "--no-figures", "--out", o2]);
     assert!(driven.contains("ensemble (critic) of 2 policies"), "{driven}");
     // Again: every run is skipped, none trained twice.
     let again = succeeds(&args);
