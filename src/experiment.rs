@@ -335,6 +335,10 @@ pub struct LoadedPolicy {
     pub step: Option<u64>,
 }
 
+/// Most policies one ensemble drives: every member's actor and critics run at each step, and
+/// each is loaded whole, so a list of thousands is a mistake, not a policy.
+pub const MAX_ENSEMBLE_MEMBERS: usize = 32;
+
 /// What [`load_policies`] read.
 #[derive(Debug)]
 pub struct LoadedPolicies {
@@ -414,6 +418,13 @@ pub fn load_policies(paths: &[PathBuf]) -> Result<LoadedPolicies> {
             }
             None => files.push((path.clone(), None)),
         }
+    }
+    if files.len() > MAX_ENSEMBLE_MEMBERS {
+        return Err(Error::Usage(format!(
+            "{} policies to drive as one: an ensemble holds at most {MAX_ENSEMBLE_MEMBERS} (each one's networks \
+             run at every step); pass fewer --checkpoint or list fewer members",
+            files.len()
+        )));
     }
     let mut learners = Vec::with_capacity(files.len());
     let mut loaded: Vec<LoadedPolicy> = Vec::with_capacity(files.len());

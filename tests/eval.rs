@@ -484,6 +484,7 @@ fn an_ensemble_of_checkpoints_drives_as_one_policy() {
         ("members = []\n", &["ensemble.toml", "members", "at least one"][..]),
         ("members = [\"gone.bin\"]\n", &["gone.bin", "no such file"][..]),
         ("members = [\"a.bin\"]\ncombine = \"vote\"\n", &["ensemble.toml", "vote"][..]),
+        (&format!("members = [{}]\n", vec!["\"a.bin\""; 33].join(", ")), &["33 policies", "at most 32"][..]),
     ] {
         write(&broken, "ensemble.toml", body);
         fails_with(&[&["eval", "--checkpoint", ckpt][..], &base].concat(), needles);
