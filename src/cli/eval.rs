@@ -247,7 +247,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let mut methods = Method::parse_list(&args.methods)?;
     // Printed with the results, after the files are written.
     let (loaded, policy_line) = load_members(&args)?;
-    let mut cfg = loaded.cfg.clone();
+    let mut cfg = loaded.cfg;
     let agent = policy_of(&loaded.learners, args.ensemble, loaded.combine)?;
     if cfg.task == crate::config::Task::Grid {
         return Err(Error::Usage(format!(

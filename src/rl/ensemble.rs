@@ -88,16 +88,6 @@ impl<'a> Policy<'a> {
         Ok(Self { members, combine })
     }
 
-    /// The learners.
-    pub fn members(&self) -> &'a [Learner] {
-        self.members
-    }
-
-    /// How their actions are combined.
-    pub fn combine(&self) -> Combine {
-        self.combine
-    }
-
     /// Their algorithm (an ensemble's members share it).
     pub fn algorithm(&self) -> Algorithm {
         self.members[0].algorithm()
