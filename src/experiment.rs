@@ -13,7 +13,7 @@ use crate::env::route::{Following, RouteTraining};
 use crate::env::{NavEnv, Scenario, outcome_rates, rollout_following, rollout_scenarios, unseen};
 use crate::error::{Error, Result};
 use crate::io::{Bundle, crc32};
-use crate::rl::{Combine, Learner};
+use crate::rl::{Combine, Learner, Policy};
 use crate::rng;
 use crate::run_dir::{ENSEMBLE_FILE, POLICY_FILES};
 use crate::sim::geometry::{Point, Real};
@@ -357,7 +357,7 @@ pub struct LoadedPolicies {
 ///
 /// ```toml
 /// members = ["seed-1.bin", "seed-2.bin", "seed-3.bin"]  # relative to this file
-/// combine = "critic"                                     # or "mean" (the default)
+/// combine = "critic"                                     # the default; or "mean"
 /// ```
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -457,6 +457,19 @@ pub fn load_policies(paths: &[PathBuf]) -> Result<LoadedPolicies> {
     Ok(LoadedPolicies { learners, cfg, files: loaded, combine })
 }
 
+/// The policy `learners` drive as: none, one learner, or an ensemble by `asked` (`--ensemble`),
+/// else by the rule its ensemble file names (`listed`), else by [`Combine::default`]. A rule
+/// asked for one policy is refused: it would combine nothing, so the user meant something else.
+pub fn policy_of(learners: &[Learner], asked: Option<Combine>, listed: Option<Combine>) -> Result<Option<Policy<'_>>> {
+    match (learners, asked) {
+        ([], _) => Ok(None),
+        ([_], Some(c)) => Err(Error::Usage(format!(
+            "--ensemble {c}: combines several policies: repeat --checkpoint with each of them, or leave --ensemble out"
+        ))),
+        (many, c) => Policy::ensemble(many, c.or(listed).unwrap_or_default()).map(Some),
+    }
+}
+
 /// The first section in which `b` observes or acts unlike `a`, if any.
 fn observation_difference(a: &ExperimentConfig, b: &ExperimentConfig) -> Option<&'static str> {
     if a.task != b.task {
@@ -500,8 +513,8 @@ pub fn resolve_policy(path: &Path) -> Result<PathBuf> {
         path: path.to_path_buf(),
         message: match ensemble_file_in(path) {
             Some(_) => format!(
-                "holds an ensemble ({ENSEMBLE_FILE}), several policies that drive together: `eval` drives it; \
-                 elsewhere pass one of the policy files it names"
+                "holds an ensemble ({ENSEMBLE_FILE}), several policies that drive together: `eval` and `export` \
+                 take it; elsewhere pass one of the policy files it names"
             ),
             None => {
                 format!("holds none of {}: pass a run directory of `train` or a policy file", POLICY_FILES.join(", "))

@@ -489,9 +489,13 @@ fn an_ensemble_of_checkpoints_drives_as_one_policy() {
         write(&broken, "ensemble.toml", body);
         fails_with(&[&["eval", "--checkpoint", ckpt][..], &base].concat(), needles);
     }
+    // `export` reads the same file, so it refuses the same way; `plan` takes one policy file.
     let onnx = dir.path().join("a.onnx");
+    write(&broken, "ensemble.toml", "members = [\"gone.bin\"]\n");
+    fails_with(&["export", "--checkpoint", ckpt, "--format", "onnx", "--out", onnx.to_str().unwrap()], &["gone.bin"]);
+    assert!(!onnx.exists());
     fails_with(
-        &["export", "--checkpoint", ckpt, "--format", "onnx", "--out", onnx.to_str().unwrap()],
+        &["plan", "--map", "fe", "--planner", "dqn", "--checkpoint", ckpt],
         &["ensemble.toml", "one of the policy files"],
     );
 }

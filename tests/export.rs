@@ -1,17 +1,23 @@
 //! `export`: the actor as ONNX and safetensors, read back by independent implementations
 //! (tract-onnx, the safetensors crate) and checked against the Burn actor to 1e-5 on a few
 //! hundred observations; the card says how to build the observation; bad input is refused.
+//! An ensemble exports whole: the ONNX graph picks the action by the ensemble's rule as
+//! `rl::Policy` does, and the safetensors file holds every member's networks.
 
 mod common;
 
 use std::path::Path;
 
 use common::{fails_with, succeeds};
-use prm_ddpg::experiment::load_policy;
+use prm_ddpg::experiment::{load_policies, load_policy, policy_of};
+use prm_ddpg::export::{MemberLayers, actor_layers, critic_layers, onnx_ensemble_bytes};
+use prm_ddpg::rl::{AgentConfig, Combine, Learner, Policy};
 use rand::{Rng, SeedableRng};
 use tract_onnx::prelude::*;
 
 const POLICY: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/checkpoints/ddpg-fe");
+/// Three seeds driving as one (critic rule).
+const ENSEMBLE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/checkpoints/generalist-ensemble");
 /// Observations checked.
 const N: usize = 300;
 
@@ -20,10 +26,72 @@ fn reference(policy: &Path) -> (usize, Vec<f32>, Vec<f32>) {
     let file = prm_ddpg::experiment::resolve_policy(policy).unwrap();
     let (agent, cfg) = load_policy(&file).unwrap();
     let d = prm_ddpg::env::obs_dim(cfg.lidar.beams, cfg.env.scan_stack);
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
-    let obs: Vec<f32> = (0..N * d).map(|_| rng.random_range(-1.0f32..=1.0)).collect();
+    let obs = observations(N, d);
     let actions = agent.act(&obs, N).unwrap();
     (d, obs, actions)
+}
+
+/// `n` seeded observations of `d` values in [-1, 1].
+fn observations(n: usize, d: usize) -> Vec<f32> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    (0..n * d).map(|_| rng.random_range(-1.0f32..=1.0)).collect()
+}
+
+/// The ONNX model at `path` run by tract on `n` observations of `d` values.
+fn run_onnx(path: &Path, n: usize, d: usize, obs: &[f32]) -> Vec<f32> {
+    let model = tract_onnx::onnx()
+        .model_for_path(path)
+        .unwrap()
+        .with_input_fact(0, f32::fact([n, d]).into())
+        .unwrap()
+        .into_optimized()
+        .unwrap()
+        .into_runnable()
+        .unwrap();
+    let input: Tensor = tract_ndarray::Array2::from_shape_vec((n, d), obs.to_vec()).unwrap().into();
+    let result = model.run(tvec!(input.into())).unwrap();
+    result[0].to_array_view::<f32>().unwrap().iter().copied().collect()
+}
+
+/// Per observation: each member's proposal, and the members' summed value of each proposal
+/// (the critic rule's score, as `Policy` computes it).
+fn proposals_and_scores(learners: &[Learner], row: &[f32]) -> (Vec<[f32; 2]>, Vec<f64>) {
+    let proposals: Vec<[f32; 2]> = learners
+        .iter()
+        .map(|l| {
+            let a = l.act(row, 1).unwrap();
+            [a[0], a[1]]
+        })
+        .collect();
+    let scores = proposals
+        .iter()
+        .map(|p| learners.iter().map(|l| f64::from(l.as_ddpg().unwrap().value(row, p, 1).unwrap()[0])).sum())
+        .collect();
+    (proposals, scores)
+}
+
+/// Checks an exported critic-rule ensemble's actions `got` against `Policy`'s: equal to 1e-5
+/// except where two proposals' scores are within float rounding of each other (the graph
+/// averages in f32 where `Policy` sums in f64), and there one of those proposals. Returns how
+/// many observations each member's proposal drove.
+fn check_critic_rule(learners: &[Learner], d: usize, obs: &[f32], got: &[f32]) -> Vec<usize> {
+    let policy = Policy::ensemble(learners, Combine::Critic).unwrap();
+    let mut driven = vec![0; learners.len()];
+    for (k, (row, g)) in obs.chunks_exact(d).zip(got.chunks_exact(2)).enumerate() {
+        let want = policy.act(row).unwrap();
+        let (proposals, scores) = proposals_and_scores(learners, row);
+        let best = scores.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let near: Vec<usize> = (0..scores.len()).filter(|&i| best - scores[i] <= 1e-5 * (1.0 + best.abs())).collect();
+        let same = |a: &[f32], b: &[f32; 2]| (a[0] - b[0]).abs() <= 1e-5 && (a[1] - b[1]).abs() <= 1e-5;
+        assert!(
+            same(g, &want) || near.iter().any(|&i| same(g, &proposals[i])),
+            "observation {k}: exported {g:?}, eval's rule {want:?}, proposals {proposals:?}, scores {scores:?}"
+        );
+        if let Some(i) = proposals.iter().position(|p| same(g, p)) {
+            driven[i] += 1;
+        }
+    }
+    driven
 }
 
 fn close(got: &[f32], want: &[f32], what: &str) {
@@ -38,18 +106,7 @@ fn onnx_runs_in_tract_as_the_actor_does() {
     let out = dir.path().join("actor.onnx");
     succeeds(&["export", "--checkpoint", POLICY, "--format", "onnx", "--out", out.to_str().unwrap()]);
     let (d, obs, want) = reference(Path::new(POLICY));
-    let model = tract_onnx::onnx()
-        .model_for_path(&out)
-        .unwrap()
-        .with_input_fact(0, f32::fact([N, d]).into())
-        .unwrap()
-        .into_optimized()
-        .unwrap()
-        .into_runnable()
-        .unwrap();
-    let input: Tensor = tract_ndarray::Array2::from_shape_vec((N, d), obs).unwrap().into();
-    let result = model.run(tvec!(input.into())).unwrap();
-    let got: Vec<f32> = result[0].to_array_view::<f32>().unwrap().iter().copied().collect();
+    let got = run_onnx(&out, N, d, &obs);
     close(&got, &want, "onnx");
     // The card beside it describes this policy's observation.
     let card: serde_json::Value =
@@ -96,6 +153,112 @@ fn safetensors_hold_pytorch_layout_weights_that_give_the_actors_actions() {
 }
 
 #[test]
+fn an_ensemble_exports_as_one_onnx_graph_that_picks_as_eval_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let loaded = load_policies(&[ENSEMBLE.into()]).unwrap();
+    let d = prm_ddpg::env::obs_dim(loaded.cfg.lidar.beams, loaded.cfg.env.scan_stack);
+    let obs = observations(N, d);
+    // The rule ensemble.toml names (critic), and the mean asked on the command line.
+    let critic = dir.path().join("ensemble.onnx");
+    succeeds(&["export", "--checkpoint", ENSEMBLE, "--format", "onnx", "--out", critic.to_str().unwrap()]);
+    let got = run_onnx(&critic, N, d, &obs);
+    let driven = check_critic_rule(&loaded.learners, d, &obs, &got);
+    assert_eq!(driven.iter().sum::<usize>(), N, "every action is one member's proposal: {driven:?}");
+    assert!(driven.iter().filter(|&&n| n > 0).count() >= 2, "the pick varies between members: {driven:?}");
+    let mean = dir.path().join("mean.onnx");
+    let args = ["export", "--checkpoint", ENSEMBLE, "--ensemble", "mean", "--format", "onnx", "--out"];
+    succeeds(&[&args[..], &[mean.to_str().unwrap()]].concat());
+    let want = policy_of(&loaded.learners, Some(Combine::Mean), None).unwrap().unwrap().act_many(&obs, N).unwrap();
+    let got_mean = run_onnx(&mean, N, d, &obs);
+    close(&got_mean, &want, "mean rule");
+    assert!(got_mean.iter().zip(&got).any(|(a, b)| (a - b).abs() > 1e-3), "the two rules give other actions");
+    // The card says what the graph does.
+    let card: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("ensemble.json")).unwrap()).unwrap();
+    assert_eq!(card["ensemble"]["members"], 3);
+    assert_eq!(card["ensemble"]["combine"], "critic");
+    assert_eq!(card["ensemble"]["critics_per_member"], 1);
+    assert_eq!(card["obs_dim"], d);
+    let card: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("mean.json")).unwrap()).unwrap();
+    assert_eq!(card["ensemble"]["combine"], "mean");
+}
+
+#[test]
+fn td3_ensembles_take_the_smaller_of_each_members_twin_critics() {
+    // Fresh TD3 learners (two target critics each), written by the library directly.
+    let (d, n) = (6, 200);
+    let cfg = AgentConfig { actor_hidden: [16, 16], critic_hidden: [16, 8], ..AgentConfig::default() }.td3();
+    let learners: Vec<Learner> = (1..=4).map(|s| Learner::new(d, 0, &cfg, s).unwrap()).collect();
+    let members: Vec<MemberLayers> = learners
+        .iter()
+        .map(|l| {
+            let a = l.as_ddpg().unwrap();
+            MemberLayers { actor: actor_layers(a).unwrap(), critics: critic_layers(a).unwrap() }
+        })
+        .collect();
+    assert!(members.iter().all(|m| m.critics.len() == 2));
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("td3.onnx");
+    std::fs::write(&path, onnx_ensemble_bytes(&members, Combine::Critic, &Default::default())).unwrap();
+    // Wide inputs, so fresh networks' proposals and values vary enough for the pick to change.
+    let obs: Vec<f32> = observations(n, d).into_iter().map(|x| 20.0 * x).collect();
+    let driven = check_critic_rule(&learners, d, &obs, &run_onnx(&path, n, d, &obs));
+    assert!(driven.iter().filter(|&&k| k > 0).count() >= 2, "the pick varies between members: {driven:?}");
+}
+
+#[test]
+fn an_ensembles_safetensors_hold_every_members_actor_and_critics() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ensemble.safetensors");
+    succeeds(&["export", "--checkpoint", ENSEMBLE, "--format", "safetensors", "--out", out.to_str().unwrap()]);
+    let bytes = std::fs::read(&out).unwrap();
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let tensor = |name: &str| -> (Vec<usize>, Vec<f32>) {
+        let t = st.tensor(name).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let values = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+        (t.shape().to_vec(), values)
+    };
+    // y = W x + b with W [out, in], as PyTorch's Linear.
+    let linear = |name: &str, x: &[f32]| -> Vec<f32> {
+        let ((shape, w), (_, b)) = (tensor(&format!("{name}.weight")), tensor(&format!("{name}.bias")));
+        let (o, i) = (shape[0], shape[1]);
+        assert_eq!(i, x.len(), "{name}");
+        (0..o).map(|r| b[r] + (0..i).map(|c| w[r * i + c] * x[c]).sum::<f32>()).collect()
+    };
+    let relu = |v: Vec<f32>| -> Vec<f32> { v.into_iter().map(|x| x.max(0.0)).collect() };
+    let loaded = load_policies(&[ENSEMBLE.into()]).unwrap();
+    let d = prm_ddpg::env::obs_dim(loaded.cfg.lidar.beams, loaded.cfg.env.scan_stack);
+    let obs = observations(60, d);
+    let mut got = Vec::new();
+    for row in obs.chunks_exact(d) {
+        let proposals: Vec<Vec<f32>> = (0..3)
+            .map(|k| {
+                let x = relu(linear(&format!("members.{k}.actor.0"), row));
+                let x = relu(linear(&format!("members.{k}.actor.2"), &x));
+                linear(&format!("members.{k}.actor.4"), &x).into_iter().map(f32::tanh).collect()
+            })
+            .collect();
+        let value = |k: usize, a: &[f32]| -> f32 {
+            let p = format!("members.{k}.critics.0");
+            let s = relu(linear(&format!("{p}.state_fc1"), row));
+            let s = linear(&format!("{p}.state_fc2"), &s);
+            let h: Vec<f32> =
+                s.iter().zip(linear(&format!("{p}.action_fc"), a)).map(|(s, a)| (s + a).max(0.0)).collect();
+            linear(&format!("{p}.out"), &h)[0]
+        };
+        let scores: Vec<f64> = proposals.iter().map(|a| (0..3).map(|k| f64::from(value(k, a))).sum()).collect();
+        let best = (1..3).fold(0, |b, i| if scores[i] > scores[b] { i } else { b });
+        got.extend_from_slice(&proposals[best]);
+    }
+    check_critic_rule(&loaded.learners, d, &obs, &got);
+    assert!(st.tensor("members.3.actor.0.weight").is_err() && st.tensor("members.0.critics.1.out.weight").is_err());
+    let card: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("ensemble.json")).unwrap()).unwrap();
+    assert!(card["format"].as_str().unwrap().contains("members.{k}.critics.{c}"), "{}", card["format"]);
+}
+
+#[test]
 fn export_refuses_what_it_cannot_write() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
@@ -110,6 +273,11 @@ fn export_refuses_what_it_cannot_write() {
     fails_with(
         &["export", "--checkpoint", damaged.to_str().unwrap(), "--format", "onnx", "--out", "x.onnx"],
         &["policy.bin"],
+    );
+    // A rule for one policy combines nothing.
+    fails_with(
+        &["export", "--checkpoint", POLICY, "--ensemble", "mean", "--format", "onnx", "--out", "x.onnx"],
+        &["--ensemble mean", "repeat --checkpoint"],
     );
     assert!(!Path::new("x.onnx").exists());
 }

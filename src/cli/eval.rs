@@ -12,8 +12,8 @@ use crate::eval::{
     EvalPlan, Evaluator, Method, Outputs, SuiteOptions, run_suite as run_suite_on, suite_maps, write_outputs,
     write_suite,
 };
-use crate::experiment::{LoadedPolicies, load_policies};
-use crate::rl::{Combine, Learner, Policy};
+use crate::experiment::{LoadedPolicies, load_policies, policy_of};
+use crate::rl::{Combine, Policy};
 use crate::sim::maps::load_map;
 use crate::validate::Validate;
 
@@ -228,18 +228,6 @@ fn load_members(args: &EvalArgs) -> Result<(LoadedPolicies, Option<String>)> {
         ),
     };
     Ok((loaded, Some(line)))
-}
-
-/// The policy `eval` drives with: none, one learner, or an ensemble by `--ensemble` (`asked`),
-/// else by the rule its ensemble file names (`listed`), else by [`Combine::default`].
-fn policy_of(learners: &[Learner], asked: Option<Combine>, listed: Option<Combine>) -> Result<Option<Policy<'_>>> {
-    match (learners, asked) {
-        ([], _) => Ok(None),
-        ([_], Some(c)) => Err(Error::Usage(format!(
-            "--ensemble {c}: combines several policies: repeat --checkpoint with each of them, or leave --ensemble out"
-        ))),
-        (many, c) => Policy::ensemble(many, c.or(listed).unwrap_or_default()).map(Some),
-    }
 }
 
 /// Runs `eval`.

@@ -88,6 +88,11 @@ impl<'a> Policy<'a> {
         Ok(Self { members, combine })
     }
 
+    /// How the members' actions become one (for one member, the default, unused).
+    pub fn combine(&self) -> Combine {
+        self.combine
+    }
+
     /// Their algorithm (an ensemble's members share it).
     pub fn algorithm(&self) -> Algorithm {
         self.members[0].algorithm()
