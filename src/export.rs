@@ -431,9 +431,19 @@ pub fn onnx_bytes(layers: &[Layer], metadata: &BTreeMap<String, String>) -> Vec<
 }
 
 /// An ensemble as one ONNX model: every member's actor, and for [`Combine::Critic`] every
-/// member's critics on every proposal, then the rule ([`EnsembleCard`]'s). Members need at
-/// least one actor layer each; the critic rule needs at least one critic each.
-pub fn onnx_ensemble_bytes(members: &[MemberLayers], combine: Combine, metadata: &BTreeMap<String, String>) -> Vec<u8> {
+/// member's critics on every proposal, then the rule ([`EnsembleCard`]'s). Refused: no
+/// member, a member without actor layers, and for the critic rule one without critics.
+pub fn onnx_ensemble_bytes(
+    members: &[MemberLayers],
+    combine: Combine,
+    metadata: &BTreeMap<String, String>,
+) -> Result<Vec<u8>> {
+    if members.is_empty() || members.iter().any(|m| m.actor.is_empty()) {
+        return Err(Error::internal("an ONNX ensemble needs members with actor layers"));
+    }
+    if combine == Combine::Critic && members.iter().any(|m| m.critics.is_empty()) {
+        return Err(Error::internal("the critic rule needs every member's critics"));
+    }
     let mut g = OnnxGraph::new();
     let proposals: Vec<String> = members
         .iter()
@@ -489,7 +499,7 @@ pub fn onnx_ensemble_bytes(members: &[MemberLayers], combine: Combine, metadata:
     }
     let d_in = members.first().and_then(|m| m.actor.first()).map_or(0, |l| l.d_in);
     let d_out = members.first().and_then(|m| m.actor.last()).map_or(0, |l| l.d_out);
-    g.model(d_in, d_out, metadata)
+    Ok(g.model(d_in, d_out, metadata))
 }
 
 /// Tensors written to a safetensors file, in order: name, shape, values.
@@ -605,7 +615,7 @@ pub fn export(checkpoints: &[PathBuf], combine: Option<Combine>, format: Format,
             metadata.insert("prm_ddpg_policy_card".to_string(), card.clone());
             metadata.insert("source".to_string(), sources.join("\n"));
             let bytes = match format {
-                Format::Onnx => onnx_ensemble_bytes(&members, combine, &metadata),
+                Format::Onnx => onnx_ensemble_bytes(&members, combine, &metadata)?,
                 Format::Safetensors => safetensors_ensemble_bytes(&members, &metadata)?,
             };
             (card, bytes)

@@ -198,9 +198,15 @@ fn td3_ensembles_take_the_smaller_of_each_members_twin_critics() {
         })
         .collect();
     assert!(members.iter().all(|m| m.critics.len() == 2));
+    // No member, or the critic rule without critics, is refused, not written.
+    let bare: Vec<MemberLayers> =
+        members.iter().map(|m| MemberLayers { actor: m.actor.clone(), critics: Vec::new() }).collect();
+    assert!(onnx_ensemble_bytes(&[], Combine::Mean, &Default::default()).is_err());
+    assert!(onnx_ensemble_bytes(&bare, Combine::Critic, &Default::default()).is_err());
+    assert!(onnx_ensemble_bytes(&bare, Combine::Mean, &Default::default()).is_ok());
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("td3.onnx");
-    std::fs::write(&path, onnx_ensemble_bytes(&members, Combine::Critic, &Default::default())).unwrap();
+    std::fs::write(&path, onnx_ensemble_bytes(&members, Combine::Critic, &Default::default()).unwrap()).unwrap();
     // Wide inputs, so fresh networks' proposals and values vary enough for the pick to change.
     let obs: Vec<f32> = observations(n, d).into_iter().map(|x| 20.0 * x).collect();
     let driven = check_critic_rule(&learners, d, &obs, &run_onnx(&path, n, d, &obs));
