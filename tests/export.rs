@@ -2,7 +2,8 @@
 //! (tract-onnx, the safetensors crate) and checked against the Burn actor to 1e-5 on a few
 //! hundred observations; the card says how to build the observation; bad input is refused.
 //! An ensemble exports whole: the ONNX graph picks the action by the ensemble's rule as
-//! `rl::Policy` does, and the safetensors file holds every member's networks.
+//! `rl::Policy` does (and, driven in the simulator, drives as it does), and the safetensors
+//! file holds every member's networks.
 
 mod common;
 
@@ -182,6 +183,63 @@ fn an_ensemble_exports_as_one_onnx_graph_that_picks_as_eval_does() {
     let card: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("mean.json")).unwrap()).unwrap();
     assert_eq!(card["ensemble"]["combine"], "mean");
+}
+
+/// Closed loop: the exported ensemble, run by tract at every control step, drives SE's query
+/// along the reference path in the simulator as `eval`'s ensemble does, and arrives.
+#[test]
+fn the_exported_ensemble_drives_a_route_in_the_simulator_as_eval_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ensemble.onnx");
+    succeeds(&["export", "--checkpoint", ENSEMBLE, "--format", "onnx", "--out", out.to_str().unwrap()]);
+    let loaded = load_policies(&[ENSEMBLE.into()]).unwrap();
+    let cfg = &loaded.cfg;
+    let d = prm_ddpg::env::obs_dim(cfg.lidar.beams, cfg.env.scan_stack);
+    let model = tract_onnx::onnx()
+        .model_for_path(&out)
+        .unwrap()
+        .with_input_fact(0, f32::fact([1, d]).into())
+        .unwrap()
+        .into_optimized()
+        .unwrap()
+        .into_runnable()
+        .unwrap();
+    let map = prm_ddpg::sim::maps::load_map(Path::new("se")).unwrap();
+    let (start, goal) = (map.start.unwrap(), map.goal.unwrap());
+    let world = std::sync::Arc::new(map.world);
+    let radius = cfg.robot.radius + cfg.planner.margin;
+    let plan = prm_ddpg::planning::reference::reference_path(&world, radius, &start, &goal, &cfg.planner.reference);
+    let route = plan.unwrap().path.expect("SE's query has a path").points;
+    let pose = prm_ddpg::sim::robot::Pose::new(start.x, start.y, 0.0);
+    let policy = Policy::ensemble(&loaded.learners, Combine::Critic).unwrap();
+    let drive = |steer: &mut dyn FnMut(&[f32]) -> prm_ddpg::error::Result<[f32; 2]>| {
+        let mut env = prm_ddpg::experiment::make_env(cfg, world.clone()).unwrap();
+        prm_ddpg::drive::follower::drive_waypoints(&mut env, &world, &route[1..], pose, &cfg.nav, &cfg.drive, steer)
+            .unwrap()
+            .drive
+    };
+    let burn = drive(&mut |obs: &[f32]| policy.act(obs));
+    let onnx = drive(&mut |obs: &[f32]| {
+        let input: Tensor = tract_ndarray::Array2::from_shape_vec((1, d), obs.to_vec()).unwrap().into();
+        let a = model.run(tvec!(input.into())).unwrap();
+        let a = a[0].to_array_view::<f32>().unwrap();
+        Ok([a[[0, 0]], a[[0, 1]]])
+    });
+    assert_eq!(
+        burn.outcome,
+        prm_ddpg::drive::Outcome::Arrived,
+        "eval's ensemble must arrive for the test to mean anything"
+    );
+    assert_eq!(onnx.outcome, burn.outcome);
+    // Float rounding could part the two drives near the end (here they agree throughout).
+    let same = burn
+        .trajectory
+        .iter()
+        .zip(&onnx.trajectory)
+        .take_while(|(a, b)| (a.position() - b.position()).norm() < 1e-3)
+        .count();
+    assert!(10 * same >= 9 * burn.trajectory.len(), "the drives part after {same} of {} steps", burn.trajectory.len());
+    assert!((onnx.length - burn.length).abs() < 0.02 * burn.length, "{} m against {} m", onnx.length, burn.length);
 }
 
 #[test]
