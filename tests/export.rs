@@ -95,6 +95,11 @@ fn check_critic_rule(learners: &[Learner], d: usize, obs: &[f32], got: &[f32]) -
     driven
 }
 
+/// A safetensors F32 tensor's values.
+fn floats(t: &safetensors::tensor::TensorView) -> Vec<f32> {
+    t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+}
+
 fn close(got: &[f32], want: &[f32], what: &str) {
     assert_eq!(got.len(), want.len(), "{what}");
     let worst = got.iter().zip(want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
@@ -131,10 +136,7 @@ fn safetensors_hold_pytorch_layout_weights_that_give_the_actors_actions() {
         let w = st.tensor(&format!("{k}.weight")).unwrap();
         let b = st.tensor(&format!("{k}.bias")).unwrap();
         assert_eq!(w.dtype(), safetensors::Dtype::F32);
-        let f = |t: &safetensors::tensor::TensorView| -> Vec<f32> {
-            t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
-        };
-        (w.shape().to_vec(), f(&w), f(&b))
+        (w.shape().to_vec(), floats(&w), floats(&b))
     };
     let layers = [layer(0), layer(2), layer(4)];
     assert_eq!(layers[0].0, vec![50, d]);
@@ -280,8 +282,7 @@ fn an_ensembles_safetensors_hold_every_members_actor_and_critics() {
     let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
     let tensor = |name: &str| -> (Vec<usize>, Vec<f32>) {
         let t = st.tensor(name).unwrap_or_else(|e| panic!("{name}: {e}"));
-        let values = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
-        (t.shape().to_vec(), values)
+        (t.shape().to_vec(), floats(&t))
     };
     // y = W x + b with W [out, in], as PyTorch's Linear.
     let linear = |name: &str, x: &[f32]| -> Vec<f32> {
