@@ -12,7 +12,8 @@ use crate::rl::Combine;
 /// The formats on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum FormatArg {
-    /// ONNX (opset 13): Gemm, Relu, Tanh; for ONNX Runtime, TensorRT, tract.
+    /// ONNX (opset 13), for ONNX Runtime, TensorRT, tract: Gemm, Relu, Tanh (an ensemble also
+    /// Mean, Min, Add, Concat, ArgMax, Equal, Where).
     Onnx,
     /// safetensors in PyTorch's nn.Sequential layout.
     Safetensors,

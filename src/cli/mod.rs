@@ -74,8 +74,8 @@ pub enum Command {
     /// Train a grid of settings times seeds (here, or emitted for Slurm / GNU parallel) and
     /// report over seeds (`sweep report DIR`).
     Sweep(sweep::SweepArgs),
-    /// Write a trained actor as ONNX or safetensors, with a JSON card of its observation and
-    /// action (for a robot).
+    /// Write a trained actor (or a whole ensemble, rule included) as ONNX or safetensors, with
+    /// a JSON card of its observation and action (for a robot).
     Export(export::ExportArgs),
 }
 
