@@ -432,7 +432,8 @@ pub fn onnx_bytes(layers: &[Layer], metadata: &BTreeMap<String, String>) -> Vec<
 
 /// An ensemble as one ONNX model: every member's actor, and for [`Combine::Critic`] every
 /// member's critics on every proposal, then the rule ([`EnsembleCard`]'s). Refused: no
-/// member, a member without actor layers, and for the critic rule one without critics.
+/// member, a member without actor layers, members that read observations of other lengths,
+/// and for the critic rule a member without critics.
 pub fn onnx_ensemble_bytes(
     members: &[MemberLayers],
     combine: Combine,
@@ -440,6 +441,10 @@ pub fn onnx_ensemble_bytes(
 ) -> Result<Vec<u8>> {
     if members.is_empty() || members.iter().any(|m| m.actor.is_empty()) {
         return Err(Error::internal("an ONNX ensemble needs members with actor layers"));
+    }
+    let d_in = members[0].actor[0].d_in;
+    if members.iter().any(|m| m.actor[0].d_in != d_in || m.critics.iter().any(|c| c.state_fc1.d_in != d_in)) {
+        return Err(Error::internal("an ONNX ensemble's members must all read observations of one length"));
     }
     if combine == Combine::Critic && members.iter().any(|m| m.critics.is_empty()) {
         return Err(Error::internal("the critic rule needs every member's critics"));
@@ -497,8 +502,7 @@ pub fn onnx_ensemble_bytes(
             g.node("Identity", &[&chosen], "action", &[]);
         }
     }
-    let d_in = members.first().and_then(|m| m.actor.first()).map_or(0, |l| l.d_in);
-    let d_out = members.first().and_then(|m| m.actor.last()).map_or(0, |l| l.d_out);
+    let d_out = members[0].actor.last().map_or(0, |l| l.d_out);
     Ok(g.model(d_in, d_out, metadata))
 }
 

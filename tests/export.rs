@@ -264,6 +264,10 @@ fn td3_ensembles_take_the_smaller_of_each_members_twin_critics() {
     assert!(onnx_ensemble_bytes(&[], Combine::Mean, &Default::default()).is_err());
     assert!(onnx_ensemble_bytes(&bare, Combine::Critic, &Default::default()).is_err());
     assert!(onnx_ensemble_bytes(&bare, Combine::Mean, &Default::default()).is_ok());
+    let other = Learner::new(d + 1, 0, &cfg, 9).unwrap();
+    let mut mixed = bare.clone();
+    mixed.push(MemberLayers { actor: actor_layers(other.as_ddpg().unwrap()).unwrap(), critics: Vec::new() });
+    assert!(onnx_ensemble_bytes(&mixed, Combine::Mean, &Default::default()).is_err());
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("td3.onnx");
     std::fs::write(&path, onnx_ensemble_bytes(&members, Combine::Critic, &Default::default()).unwrap()).unwrap();
