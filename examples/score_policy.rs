@@ -19,8 +19,7 @@ use std::path::Path;
 use std::sync::Arc;
 
 use prm_ddpg::env::{Outcome, outcome_rates, rollout_scenarios};
-use prm_ddpg::experiment::{load_policies, make_env};
-use prm_ddpg::rl::Policy;
+use prm_ddpg::experiment::{load_policies, make_env, policy_of};
 use prm_ddpg::sim::maps::load_map;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -33,7 +32,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let paths: Vec<std::path::PathBuf> = policy.split(',').map(std::path::PathBuf::from).collect();
     let loaded = load_policies(&paths)?;
     let cfg = loaded.cfg;
-    let agent = Policy::ensemble(&loaded.learners, loaded.combine.unwrap_or_default())?;
+    let agent = policy_of(&loaded.learners, None, loaded.combine)?.ok_or("no policy to score")?;
     let steps: usize = args.get(4).map(|s| s.parse()).transpose()?.unwrap_or(cfg.env.max_steps);
     let world = Arc::new(load_map(Path::new(map))?.world);
     let mut rng = prm_ddpg::rng::stream(seed, "score-scenarios", 0);

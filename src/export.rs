@@ -580,7 +580,9 @@ pub fn export(checkpoints: &[PathBuf], combine: Option<Combine>, format: Format,
     }
     let loaded = load_policies(checkpoints)?;
     // Which rule, refusing one for a single policy (the same words as `eval`'s).
-    let policy = policy_of(&loaded.learners, combine, loaded.combine)?;
+    let Some(policy) = policy_of(&loaded.learners, combine, loaded.combine)? else {
+        return Err(Error::Usage("no policy to export: pass --checkpoint DIR".to_string()));
+    };
     let mut agents = Vec::with_capacity(loaded.learners.len());
     for (learner, file) in loaded.learners.iter().zip(&loaded.files) {
         agents.push(learner.as_ddpg().ok_or_else(|| {
@@ -591,21 +593,25 @@ pub fn export(checkpoints: &[PathBuf], combine: Option<Combine>, format: Format,
         })?);
     }
     let sources: Vec<String> = loaded.files.iter().map(|f| f.file.display().to_string()).collect();
-    let mut metadata = BTreeMap::new();
-    let (card, bytes) = match (agents.as_slice(), policy) {
-        ([agent], _) => {
+    let combine = policy.combine();
+    let ensemble = match agents.as_slice() {
+        [_] => None,
+        many => Some(EnsembleCard::new(combine, many[0].critic_targets().len(), sources.clone())),
+    };
+    let card = card_json(&policy_card_of(&loaded.cfg, format, ensemble))?;
+    let metadata = BTreeMap::from([
+        ("prm_ddpg_policy_card".to_string(), card.clone()),
+        ("source".to_string(), sources.join("\n")),
+    ]);
+    let bytes = match agents.as_slice() {
+        [agent] => {
             let layers = actor_layers(agent)?;
-            let card = card_json(&policy_card(&loaded.cfg, format))?;
-            metadata.insert("prm_ddpg_policy_card".to_string(), card.clone());
-            metadata.insert("source".to_string(), sources.join("\n"));
-            let bytes = match format {
+            match format {
                 Format::Onnx => onnx_bytes(&layers, &metadata),
                 Format::Safetensors => safetensors_bytes(&layers, &metadata)?,
-            };
-            (card, bytes)
+            }
         }
-        (many, Some(policy)) => {
-            let combine = policy.combine();
+        many => {
             let members = many
                 .iter()
                 .map(|a| {
@@ -613,18 +619,11 @@ pub fn export(checkpoints: &[PathBuf], combine: Option<Combine>, format: Format,
                     Ok(MemberLayers { actor: actor_layers(a)?, critics })
                 })
                 .collect::<Result<Vec<_>>>()?;
-            let critics = many[0].critic_targets().len();
-            let ensemble = EnsembleCard::new(combine, critics, sources.clone());
-            let card = card_json(&policy_card_of(&loaded.cfg, format, Some(ensemble)))?;
-            metadata.insert("prm_ddpg_policy_card".to_string(), card.clone());
-            metadata.insert("source".to_string(), sources.join("\n"));
-            let bytes = match format {
+            match format {
                 Format::Onnx => onnx_ensemble_bytes(&members, combine, &metadata)?,
                 Format::Safetensors => safetensors_ensemble_bytes(&members, &metadata)?,
-            };
-            (card, bytes)
+            }
         }
-        (_, None) => return Err(Error::Usage("no policy to export: pass --checkpoint DIR".to_string())),
     };
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, "cannot create directory", e))?;

@@ -12,7 +12,7 @@ use crate::eval::{
     EvalPlan, Evaluator, Method, Outputs, SuiteOptions, run_suite as run_suite_on, suite_maps, write_outputs,
     write_suite,
 };
-use crate::experiment::{LoadedPolicies, load_policies, policy_of};
+use crate::experiment::{LoadedPolicies, LoadedPolicy, load_policies, policy_of};
 use crate::rl::{Combine, Policy};
 use crate::sim::maps::load_map;
 use crate::validate::Validate;
@@ -192,15 +192,17 @@ fn slug(name: &str) -> String {
     if s.trim_matches('-').is_empty() { "map".to_string() } else { s }
 }
 
-/// The policies of `--checkpoint` (none without it; then the default config), and the line
-/// that names them in the output.
-fn load_members(args: &EvalArgs) -> Result<(LoadedPolicies, Option<String>)> {
+/// The policies of `--checkpoint` (none without it; then the default config).
+fn load_members(args: &EvalArgs) -> Result<LoadedPolicies> {
     if args.checkpoint.is_empty() {
-        let none =
-            LoadedPolicies { learners: Vec::new(), cfg: ExperimentConfig::default(), files: Vec::new(), combine: None };
-        return Ok((none, None));
+        return Ok(LoadedPolicies {
+            learners: Vec::new(),
+            cfg: ExperimentConfig::default(),
+            files: Vec::new(),
+            combine: None,
+        });
     }
-    let loaded = load_policies(&args.checkpoint).map_err(|e| match e {
+    load_policies(&args.checkpoint).map_err(|e| match e {
         Error::Checkpoint { path, message } => Error::Checkpoint {
             path,
             message: format!(
@@ -209,34 +211,34 @@ fn load_members(args: &EvalArgs) -> Result<(LoadedPolicies, Option<String>)> {
             ),
         },
         other => other,
-    })?;
-    let named: Vec<String> = loaded
-        .files
+    })
+}
+
+/// The line that names the policies in the output: their files and steps, and for an
+/// ensemble the rule `policy` drives by.
+fn policy_line(files: &[LoadedPolicy], policy: Option<&Policy<'_>>) -> Option<String> {
+    let named: Vec<String> = files
         .iter()
         .map(|l| {
             let at = l.step.map(|s| format!(", saved at training step {s}")).unwrap_or_default();
             format!("{}{at}", l.file.display())
         })
         .collect();
-    let line = match named.as_slice() {
-        [one] => format!("policy {one}"),
-        many => format!(
-            "ensemble ({}) of {} policies: {}",
-            args.ensemble.or(loaded.combine).unwrap_or_default(),
-            many.len(),
-            many.join("; ")
-        ),
-    };
-    Ok((loaded, Some(line)))
+    match (named.as_slice(), policy) {
+        (_, None) => None,
+        ([one], _) => Some(format!("policy {one}")),
+        (many, Some(p)) => Some(format!("ensemble ({}) of {} policies: {}", p.combine(), many.len(), many.join("; "))),
+    }
 }
 
 /// Runs `eval`.
 pub fn run(args: EvalArgs) -> Result<()> {
     let mut methods = Method::parse_list(&args.methods)?;
     // Printed with the results, after the files are written.
-    let (loaded, policy_line) = load_members(&args)?;
+    let loaded = load_members(&args)?;
     let mut cfg = loaded.cfg;
     let agent = policy_of(&loaded.learners, args.ensemble, loaded.combine)?;
+    let policy_line = policy_line(&loaded.files, agent.as_ref());
     if cfg.task == crate::config::Task::Grid {
         return Err(Error::Usage(format!(
             "--checkpoint {}: holds a grid path-planning policy (task = \"grid\"), which moves between grid cells \
