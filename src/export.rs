@@ -187,6 +187,45 @@ pub struct PolicyCard {
     /// For an ensemble: its members and rule.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ensemble: Option<EnsembleCard>,
+    /// For a policy that observes arc clearances (`env.arcs`): how to compute them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub arcs: Option<ArcCard>,
+}
+
+/// The arc clearances of the observation (`env.arcs`, [`crate::env::arcs`]), so a robot
+/// computes them as training did.
+#[derive(Debug, Clone, Serialize)]
+pub struct ArcCard {
+    /// One arc per turn rate, in observation order, rad/s.
+    pub turn_rates_rad_s: Vec<f64>,
+    /// Forward speed along every arc, m/s.
+    pub speed_m_s: f64,
+    /// How far ahead each arc is checked, seconds.
+    pub horizon_s: f64,
+    /// Time between two checked poses, seconds.
+    pub step_s: f64,
+    /// The disc checked, metres: blocked where a beam's hit point is closer than this.
+    pub radius_m: f64,
+}
+
+impl ArcCard {
+    /// The card of `cfg`'s arcs, or `None` when its policy observes none.
+    fn of(cfg: &ExperimentConfig) -> Option<Self> {
+        let fan = crate::env::arcs::ArcFan {
+            arcs: cfg.env.arcs,
+            horizon_s: cfg.env.arc_horizon_s,
+            v: cfg.robot.v_max,
+            w_max: cfg.robot.w_max,
+            radius: cfg.robot.radius,
+        };
+        (fan.arcs > 0).then(|| Self {
+            turn_rates_rad_s: (0..fan.arcs).map(|j| fan.turn_rate(j)).collect(),
+            speed_m_s: fan.v,
+            horizon_s: fan.horizon_s,
+            step_s: crate::env::arcs::ARC_STEP_S,
+            radius_m: fan.radius,
+        })
+    }
 }
 
 /// What the model file holds, in one line.
@@ -224,7 +263,7 @@ fn policy_card_of(cfg: &ExperimentConfig, format: Format, ensemble: Option<Ensem
     let beams = lidar.beams();
     PolicyCard {
         format: format_line(format, ensemble.as_ref()),
-        obs_dim: crate::env::obs_dim(beams, cfg.env.scan_stack),
+        obs_dim: crate::env::obs_dim(beams, &cfg.env),
         action_dim: crate::sim::robot::ACTION_DIM,
         beam_angles_rad: lidar.angles().to_vec(),
         rays_per_beam: cfg.lidar.rays_per_beam,
@@ -235,19 +274,20 @@ fn policy_card_of(cfg: &ExperimentConfig, format: Format, ensemble: Option<Ensem
         w_max: cfg.robot.w_max,
         control_period_s: cfg.robot.dt,
         robot_radius_m: cfg.robot.radius,
-        observation: observation_entries(beams, cfg.env.scan_stack, cfg.env.scan_stack_every),
+        observation: observation_entries(beams, &cfg.env),
         action: vec![
             "[0]: a1 in [-1, 1]: forward speed v = (a1 + 1) / 2 * v_max".to_string(),
             "[1]: a2 in [-1, 1]: turn rate w = a2 * w_max (positive: left, counter-clockwise)".to_string(),
         ],
         ensemble,
+        arcs: ArcCard::of(cfg),
     }
 }
 
-/// The policy card's observation, entry by entry: the stacked scans (`env.scan_stack`), then
-/// the goal and the previous command.
-fn observation_entries(beams: usize, stack: usize, every: usize) -> Vec<String> {
-    let stack = stack.max(1);
+/// The policy card's observation, entry by entry: the stacked scans (`env.scan_stack`), the
+/// arc clearances (`env.arcs`), then the goal and the previous command.
+fn observation_entries(beams: usize, env: &crate::env::EnvConfig) -> Vec<String> {
+    let (stack, every) = (env.scan_stack.max(1), env.scan_stack_every.max(1));
     let mut entries =
         vec![format!("[0, {beams}): lidar range r of each beam (clamped to [min, max] range) as 2 r / max_range - 1")];
     for k in 1..stack {
@@ -258,7 +298,17 @@ fn observation_entries(beams: usize, stack: usize, every: usize) -> Vec<String> 
             k * every
         ));
     }
-    let n = beams * stack;
+    let mut n = beams * stack;
+    if env.arcs > 0 {
+        entries.push(format!(
+            "[{n}, {}): for each turn rate of arcs.turn_rates_rad_s, 2 t / horizon_s - 1, where t is the time of the \
+             last pose checked (every step_s from 0 up to horizon_s) before the first at which a disc of radius_m \
+             driven at speed_m_s along that arc from the robot's pose comes closer than radius_m to a hit point of \
+             the newest scan (a beam reading below max range); t = horizon_s when no pose does, 0 when the first does",
+            n + env.arcs
+        ));
+        n += env.arcs;
+    }
     entries.extend([
         format!("[{n}]: goal distance d as 2 min(d / distance_scale, 1) - 1"),
         format!("[{}]: goal bearing relative to the heading, wrapped to [-pi, pi], / pi", n + 1),

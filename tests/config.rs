@@ -82,6 +82,10 @@ fn bad_values_name_file_key_and_range() {
     assert!(e.contains("env.scan_stack = 0") && e.contains("at least 1"), "{e}");
     let e = load_text("[env]\nscan_stack_every = 51\n");
     assert!(e.contains("env.scan_stack_every = 51") && e.contains("at most 50"), "{e}");
+    let e = load_text("[env]\narcs = 65\n");
+    assert!(e.contains("env.arcs = 65") && e.contains("at most 64"), "{e}");
+    let e = load_text("[env]\narc_horizon_s = 0\n");
+    assert!(e.contains("env.arc_horizon_s = 0") && e.contains("0.1"), "{e}");
     let e = load_text("[reward]\ngeodesic_margin = -0.1\n");
     assert!(e.contains("reward.geodesic_margin = -0.1"), "{e}");
     let e = load_text("[drive]\nturn_in_place_deg = 60\nturn_in_place_exit_deg = 75\n");

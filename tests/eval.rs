@@ -462,6 +462,12 @@ fn an_ensemble_of_checkpoints_drives_as_one_policy() {
     let args = ["eval", "--checkpoint", ensemble, "--map", "se", "--methods", "prm-ddpg", "--runs", "1"];
     let text = succeeds(&[&args[..], &["--no-figures", "--out", out.to_str().unwrap()]].concat());
     assert!(text.contains("ensemble (critic) of 3 policies") && text.contains("| PRM-DDPG | 1/1 |"), "{text}");
+    // So does the ensemble that observes arc clearances.
+    let arcs = concat!(env!("CARGO_MANIFEST_DIR"), "/checkpoints/generalist-arcs");
+    let out = dir.path().join("arcs");
+    let args = ["eval", "--checkpoint", arcs, "--map", "se", "--methods", "prm-ddpg", "--runs", "1"];
+    let text = succeeds(&[&args[..], &["--no-figures", "--out", out.to_str().unwrap()]].concat());
+    assert!(text.contains("ensemble (critic) of 3 policies") && text.contains("| PRM-DDPG | 1/1 |"), "{text}");
 
     let out = dir.path().join("refused");
     let o = out.to_str().unwrap();

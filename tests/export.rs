@@ -26,7 +26,7 @@ const N: usize = 300;
 fn reference(policy: &Path) -> (usize, Vec<f32>, Vec<f32>) {
     let file = prm_ddpg::experiment::resolve_policy(policy).unwrap();
     let (agent, cfg) = load_policy(&file).unwrap();
-    let d = prm_ddpg::env::obs_dim(cfg.lidar.beams, cfg.env.scan_stack);
+    let d = prm_ddpg::env::obs_dim(cfg.lidar.beams, &cfg.env);
     let obs = observations(N, d);
     let actions = agent.act(&obs, N).unwrap();
     (d, obs, actions)
@@ -159,7 +159,7 @@ fn safetensors_hold_pytorch_layout_weights_that_give_the_actors_actions() {
 fn an_ensemble_exports_as_one_onnx_graph_that_picks_as_eval_does() {
     let dir = tempfile::tempdir().unwrap();
     let loaded = load_policies(&[ENSEMBLE.into()]).unwrap();
-    let d = prm_ddpg::env::obs_dim(loaded.cfg.lidar.beams, loaded.cfg.env.scan_stack);
+    let d = prm_ddpg::env::obs_dim(loaded.cfg.lidar.beams, &loaded.cfg.env);
     let obs = observations(N, d);
     // The rule ensemble.toml names (critic), and the mean asked on the command line.
     let critic = dir.path().join("ensemble.onnx");
@@ -196,7 +196,7 @@ fn the_exported_ensemble_drives_a_route_in_the_simulator_as_eval_does() {
     succeeds(&["export", "--checkpoint", ENSEMBLE, "--format", "onnx", "--out", out.to_str().unwrap()]);
     let loaded = load_policies(&[ENSEMBLE.into()]).unwrap();
     let cfg = &loaded.cfg;
-    let d = prm_ddpg::env::obs_dim(cfg.lidar.beams, cfg.env.scan_stack);
+    let d = prm_ddpg::env::obs_dim(cfg.lidar.beams, &cfg.env);
     let model = tract_onnx::onnx()
         .model_for_path(&out)
         .unwrap()
@@ -297,7 +297,7 @@ fn an_ensembles_safetensors_hold_every_members_actor_and_critics() {
     };
     let relu = |v: Vec<f32>| -> Vec<f32> { v.into_iter().map(|x| x.max(0.0)).collect() };
     let loaded = load_policies(&[ENSEMBLE.into()]).unwrap();
-    let d = prm_ddpg::env::obs_dim(loaded.cfg.lidar.beams, loaded.cfg.env.scan_stack);
+    let d = prm_ddpg::env::obs_dim(loaded.cfg.lidar.beams, &loaded.cfg.env);
     let obs = observations(60, d);
     let mut got = Vec::new();
     for row in obs.chunks_exact(d) {
@@ -349,4 +349,72 @@ fn export_refuses_what_it_cannot_write() {
         &["--ensemble mean", "repeat --checkpoint"],
     );
     assert!(!Path::new("x.onnx").exists());
+}
+
+/// A robot computes the arc clearances (`env.arcs`) from the card alone: recomputed here from
+/// the card's fields and the scan, they equal what the environment observed, on SE from poses
+/// near its walls; a policy without arcs has no `arcs` entry.
+#[test]
+fn the_card_says_how_to_compute_the_arc_clearances() {
+    let mut cfg = prm_ddpg::config::ExperimentConfig::default();
+    let plain = serde_json::to_value(prm_ddpg::export::policy_card(&cfg, prm_ddpg::export::Format::Onnx)).unwrap();
+    assert!(plain.get("arcs").is_none(), "{plain}");
+    cfg.env.arcs = 7;
+    cfg.env.arc_horizon_s = 1.2;
+    let card = serde_json::to_value(prm_ddpg::export::policy_card(&cfg, prm_ddpg::export::Format::Onnx)).unwrap();
+    let nums =
+        |v: &serde_json::Value| -> Vec<f64> { v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect() };
+    let (angles, rates) = (nums(&card["beam_angles_rad"]), nums(&card["arcs"]["turn_rates_rad_s"]));
+    let a = &card["arcs"];
+    let (v, horizon, step, radius) = (
+        a["speed_m_s"].as_f64().unwrap(),
+        a["horizon_s"].as_f64().unwrap(),
+        a["step_s"].as_f64().unwrap(),
+        a["radius_m"].as_f64().unwrap(),
+    );
+    let max_range = card["lidar_max_range_m"].as_f64().unwrap();
+    let d = card["obs_dim"].as_u64().unwrap() as usize;
+    assert_eq!((rates.len(), d), (7, angles.len() + 7 + 4));
+    let map = prm_ddpg::sim::maps::load_map(Path::new("se")).unwrap();
+    let world = std::sync::Arc::new(map.world);
+    let mut env = prm_ddpg::experiment::make_env(&cfg, world.clone()).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+    let (mut obs, mut checked, mut blocked) = (vec![0.0f32; d], 0, 0);
+    while checked < 200 {
+        let p = prm_ddpg::sim::geometry::Point::new(
+            rng.random_range(0.0..world.width()),
+            rng.random_range(0.0..world.height()),
+        );
+        if !world.is_free(&p, radius) {
+            continue;
+        }
+        let theta = rng.random_range(-3.1..3.1);
+        env.reset(prm_ddpg::sim::robot::Pose::new(p.x, p.y, theta), p);
+        env.observe(&mut obs);
+        let hits: Vec<(f64, f64)> = angles
+            .iter()
+            .zip(env.scan())
+            .filter(|(_, r)| **r < max_range - 1e-6)
+            .map(|(a, r)| (r * a.cos(), r * a.sin()))
+            .collect();
+        for (j, w) in rates.iter().enumerate() {
+            let at = |t: f64| {
+                if w.abs() < 1e-9 { (v * t, 0.0) } else { (v / w * (w * t).sin(), v / w * (1.0 - (w * t).cos())) }
+            };
+            let clear =
+                |t: f64| hits.iter().all(|(hx, hy)| (hx - at(t).0).powi(2) + (hy - at(t).1).powi(2) >= radius * radius);
+            let poses = (horizon / step).round() as usize;
+            let free = (0..=poses).take_while(|&k| clear(k as f64 * step)).count();
+            let t = if free > poses { horizon } else { free.saturating_sub(1) as f64 * step };
+            let want = (2.0 * t / horizon - 1.0) as f32;
+            assert!(
+                (obs[angles.len() + j] - want).abs() < 1e-6,
+                "arc {j} at {p:?}: {} against {want}",
+                obs[angles.len() + j]
+            );
+            blocked += usize::from(want < 1.0);
+        }
+        checked += 1;
+    }
+    assert!(blocked > 100, "only {blocked} arcs of 1400 met a wall: the check would mean little");
 }

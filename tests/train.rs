@@ -318,6 +318,13 @@ fn shipped_policies_load_and_drive() {
     for file in ["generalist/best.bin", "generalist-shielded/best.bin", "generalist-careful/best.bin"] {
         shipped_policy_drives(&Path::new("checkpoints").join(file), 36);
     }
+    // The arcs ensemble's seeds also observe 9 arc clearances (`env.arcs`).
+    for seed in 1..=3 {
+        let path = Path::new("checkpoints/generalist-arcs").join(format!("seed-{seed}.bin"));
+        shipped_policy_drives(&path, 36);
+        let (_, cfg) = prm_ddpg::experiment::load_policy(&path).unwrap();
+        assert_eq!((cfg.env.arcs, cfg.train.shield.penalty), (9, 5.0));
+    }
     for (dir, penalty) in [("generalist-shielded", 1.0), ("generalist-careful", 5.0)] {
         let (_, cfg) = prm_ddpg::experiment::load_policy(&Path::new("checkpoints").join(dir).join("best.bin")).unwrap();
         assert_eq!((cfg.train.shield.envs, cfg.train.shield.penalty), (4, penalty), "{dir}");

@@ -117,7 +117,7 @@ impl ExperimentConfig {
     /// the grid task's patch and goal.
     pub fn obs_dim(&self) -> usize {
         match self.task {
-            Task::Navigation => crate::env::obs_dim(self.lidar.beams, self.env.scan_stack),
+            Task::Navigation => crate::env::obs_dim(self.lidar.beams, &self.env),
             Task::Grid => self.grid.obs_dim(),
         }
     }

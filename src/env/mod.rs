@@ -4,7 +4,8 @@
 //! An episode drives the robot from a start pose toward a goal point (later a PRM waypoint).
 //! Observation, in this order, each scaled to about [-1, 1]:
 //! the lidar ranges `2 r / r_max - 1` (as MathWorks' example does; with `env.scan_stack` = k,
-//! the newest scan and then k - 1 earlier ones, `env.scan_stack_every` steps apart), the
+//! the newest scan and then k - 1 earlier ones, `env.scan_stack_every` steps apart), with
+//! `env.arcs` > 0 the arc clearances of [`arcs`], the
 //! distance to the goal `2 min(d / distance_scale, 1) - 1`, the angle to the goal relative to
 //! the heading `/ pi`, and the previous command `2 v / v_max - 1` and `w / w_max`.
 //! Action: the actor's tanh output `a` in [-1, 1]^2, mapped to `v = (a1 + 1) / 2 * v_max` and
@@ -17,6 +18,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::FieldError;
 use crate::validate::{self, Validate};
 
+pub mod arcs;
 mod geodesic;
 pub mod grid_task;
 mod nav_env;
@@ -52,11 +54,18 @@ pub struct EnvConfig {
     pub scan_stack: usize,
     /// Control steps between two stacked scans (default 1). Range 1 to 50.
     pub scan_stack_every: usize,
+    /// Arcs whose clearance the observation holds after the scans (default 0, none): for
+    /// each of this many turn rates spread over [-w_max, w_max], how long the robot could
+    /// drive at full speed before its disc meets a point of the scan ([`arcs`]), the check
+    /// DWA makes. Range 0 to 64.
+    pub arcs: usize,
+    /// How far ahead the arcs are checked, seconds (default 1.5). Range 0.1 to 10.
+    pub arc_horizon_s: f64,
 }
 
 impl Default for EnvConfig {
     fn default() -> Self {
-        Self { max_steps: 600, distance_scale: 10.0, scan_stack: 1, scan_stack_every: 1 }
+        Self { max_steps: 600, distance_scale: 10.0, scan_stack: 1, scan_stack_every: 1, arcs: 0, arc_horizon_s: 1.5 }
     }
 }
 
@@ -73,6 +82,8 @@ impl Validate for EnvConfig {
         validate::count_in_range("env.max_steps", self.max_steps, 1, 10_000_000)?;
         validate::in_range("env.distance_scale", self.distance_scale, 1e-3, 1e6)?;
         validate::count_in_range("env.scan_stack", self.scan_stack, 1, 16)?;
-        validate::count_in_range("env.scan_stack_every", self.scan_stack_every, 1, 50)
+        validate::count_in_range("env.scan_stack_every", self.scan_stack_every, 1, 50)?;
+        validate::count_in_range("env.arcs", self.arcs, 0, 64)?;
+        validate::in_range("env.arc_horizon_s", self.arc_horizon_s, 0.1, 10.0)
     }
 }

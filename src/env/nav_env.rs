@@ -5,6 +5,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
+use super::arcs::ArcFan;
 use super::{CostGrid, DistanceField, EnvConfig, ProgressMetric, RewardConfig, StepFacts};
 use crate::error::Result;
 use crate::rng::StreamRng;
@@ -14,10 +15,10 @@ use crate::sim::outcome::Outcome;
 use crate::sim::robot::{DiffDrive, Pose, wrap_angle};
 use crate::sim::world::World;
 
-/// Observation length for a lidar of `beams` beams whose last `scan_stack` scans are observed
-/// (`env.scan_stack`): ranges, goal distance, goal angle, previous v and w.
-pub fn obs_dim(beams: usize, scan_stack: usize) -> usize {
-    beams * scan_stack.max(1) + 4
+/// Observation length for a lidar of `beams` beams under `env`: the last `env.scan_stack`
+/// scans' ranges, `env.arcs` arc clearances, goal distance, goal angle, previous v and w.
+pub fn obs_dim(beams: usize, env: &EnvConfig) -> usize {
+    beams * env.scan_stack.max(1) + env.arcs + 4
 }
 
 /// The result of one step.
@@ -193,7 +194,13 @@ impl NavEnv {
 
     /// Observation length.
     pub fn obs_dim(&self) -> usize {
-        obs_dim(self.lidar.beams(), self.env.scan_stack)
+        obs_dim(self.lidar.beams(), &self.env)
+    }
+
+    /// The fan of arcs the observation's clearances are checked on (`env.arcs`).
+    pub fn arc_fan(&self) -> ArcFan {
+        let c = &self.robot.config;
+        ArcFan { arcs: self.env.arcs, horizon_s: self.env.arc_horizon_s, v: c.v_max, w_max: c.w_max, radius: c.radius }
     }
 
     /// Current pose.
@@ -267,7 +274,12 @@ impl NavEnv {
                 *o = (2.0 * r / r_max - 1.0) as f32;
             }
         }
-        let n = beams * stacked;
+        let mut n = beams * stacked;
+        if self.env.arcs > 0 {
+            let arcs = &mut out[n..n + self.env.arcs];
+            self.arc_fan().clearances(self.lidar.angles(), &self.state.scan, self.lidar.config.max_range, arcs);
+            n += self.env.arcs;
+        }
         let to_goal = self.state.goal - self.state.pose.position();
         let d = to_goal.norm();
         let angle = if d > 0.0 { wrap_angle(to_goal.y.atan2(to_goal.x) - self.state.pose.theta) } else { 0.0 };
@@ -427,6 +439,32 @@ mod tests {
         e.restore(old);
         e.observe(&mut obs);
         assert_eq!(obs[..7], obs[7..14]);
+    }
+
+    #[test]
+    fn arc_clearances_sit_between_the_scans_and_the_goal() {
+        // A wall face 1 m ahead: straight on, the 0.2 m disc meets its hits after 0.8 m, that
+        // is 2.67 s at 0.3 m/s, beyond the 1.5 s horizon: every arc is free. Moved to 0.51 m
+        // ahead, the disc meets the wall after 1.03 s straight on (the last pose checked
+        // before: 1.0 s), and the hardest turns curve away from it.
+        let wall = Obstacle::Rect { min: [6.0, 0.0], max: [7.0, 10.0] };
+        let world = Arc::new(World::new("wall", 10.0, 10.0, vec![wall]).unwrap());
+        let cfg = EnvConfig { arcs: 3, ..EnvConfig::default() };
+        let (robot, lidar) = (DiffDrive::new(RobotConfig::default()), Lidar::new(LidarConfig::default()));
+        let mut e =
+            NavEnv::new(world, robot, lidar, cfg, RewardConfig::default(), crate::rng::stream(0, "t", 0)).unwrap();
+        assert_eq!(e.obs_dim(), 7 + 3 + 4);
+        let mut obs = vec![0.0f32; e.obs_dim()];
+        e.reset(Pose::new(5.0, 5.0, 0.0), Point::new(5.0, 7.5));
+        e.observe(&mut obs);
+        assert_eq!(obs[7..10], [1.0, 1.0, 1.0], "{obs:?}");
+        // The goal distance still follows the arcs: 2.5 m of 10 reads -0.5.
+        assert!((obs[10] + 0.5).abs() < 1e-6, "{obs:?}");
+        e.reset(Pose::new(5.49, 5.0, 0.0), Point::new(5.0, 7.5));
+        e.observe(&mut obs);
+        let straight = (obs[8] + 1.0) / 2.0 * 1.5;
+        assert!((straight - 1.0).abs() < 1e-5, "straight free for {straight} s: {obs:?}");
+        assert!(obs[7] > obs[8] && obs[9] > obs[8], "{obs:?}");
     }
 
     #[test]

@@ -109,7 +109,7 @@ impl VecEnv {
             return Err(Error::Usage("a VecEnv needs at least one map and one environment".into()));
         }
         let noise_seed = lidar.config.noise_seed;
-        let obs_dim = super::obs_dim(lidar.beams(), env.scan_stack);
+        let obs_dim = super::obs_dim(lidar.beams(), &env);
         let mut envs = Vec::with_capacity(n_envs);
         let mut slots = Vec::with_capacity(n_envs);
         for i in 0..n_envs {
