@@ -211,13 +211,7 @@ pub struct ArcCard {
 impl ArcCard {
     /// The card of `cfg`'s arcs, or `None` when its policy observes none.
     fn of(cfg: &ExperimentConfig) -> Option<Self> {
-        let fan = crate::env::arcs::ArcFan {
-            arcs: cfg.env.arcs,
-            horizon_s: cfg.env.arc_horizon_s,
-            v: cfg.robot.v_max,
-            w_max: cfg.robot.w_max,
-            radius: cfg.robot.radius,
-        };
+        let fan = crate::env::arcs::ArcFan::new(&cfg.env, &cfg.robot);
         (fan.arcs > 0).then(|| Self {
             turn_rates_rad_s: (0..fan.arcs).map(|j| fan.turn_rate(j)).collect(),
             speed_m_s: fan.v,

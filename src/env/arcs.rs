@@ -7,15 +7,17 @@
 //! the latest (noisy) scan, no map and no memory, so a real robot computes them from what it
 //! senses.
 
+use super::EnvConfig;
 use crate::sim::geometry::Real;
 use crate::sim::lidar::MISS_TOLERANCE;
+use crate::sim::robot::RobotConfig;
 
 /// Time between two checked poses along an arc, seconds (1.5 cm at 0.3 m/s, well below the
 /// 0.15 m obstacles of the generated worlds).
 pub const ARC_STEP_S: Real = 0.05;
 
-/// The fan of arcs and what the robot is: the inputs of [`arc_clearances`] that a run keeps
-/// fixed.
+/// The fan of arcs and what the robot is: the inputs of [`ArcFan::clearances`] that a run
+/// keeps fixed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ArcFan {
     /// Number of arcs; their turn rates spread evenly over [-w_max, w_max] (one arc: straight).
@@ -31,6 +33,12 @@ pub struct ArcFan {
 }
 
 impl ArcFan {
+    /// The fan `env` asks for (`env.arcs`, `env.arc_horizon_s`) for `robot`: its top speed,
+    /// turn-rate limit and radius.
+    pub fn new(env: &EnvConfig, robot: &RobotConfig) -> Self {
+        Self { arcs: env.arcs, horizon_s: env.arc_horizon_s, v: robot.v_max, w_max: robot.w_max, radius: robot.radius }
+    }
+
     /// Turn rate of arc `j`, rad/s, from right (negative) to left.
     pub fn turn_rate(&self, j: usize) -> Real {
         if self.arcs <= 1 { 0.0 } else { self.w_max * (2.0 * j as Real / (self.arcs - 1) as Real - 1.0) }

@@ -199,8 +199,7 @@ impl NavEnv {
 
     /// The fan of arcs the observation's clearances are checked on (`env.arcs`).
     pub fn arc_fan(&self) -> ArcFan {
-        let c = &self.robot.config;
-        ArcFan { arcs: self.env.arcs, horizon_s: self.env.arc_horizon_s, v: c.v_max, w_max: c.w_max, radius: c.radius }
+        ArcFan::new(&self.env, &self.robot.config)
     }
 
     /// Current pose.
