@@ -8,8 +8,7 @@
 //! senses.
 
 use super::EnvConfig;
-use crate::sim::geometry::Real;
-use crate::sim::lidar::MISS_TOLERANCE;
+use crate::sim::geometry::{Point, Real};
 use crate::sim::robot::RobotConfig;
 
 /// Time between two checked poses along an arc, seconds (1.5 cm at 0.3 m/s, well below the
@@ -47,23 +46,17 @@ impl ArcFan {
     /// For each arc, `2 t / horizon - 1` where `t` is how long the robot drives it from its
     /// pose before its disc comes within its radius of a hit (the last free pose checked;
     /// the horizon when none is; 0 when the disc already overlaps one), so 1 is free for the
-    /// whole horizon and -1 blocked at once.
-    /// `angles` are the beams' angles in the robot's frame, `ranges` their readings; a
-    /// reading at or beyond `max_range` is no hit.
-    pub fn clearances(&self, angles: &[Real], ranges: &[Real], max_range: Real, out: &mut [f32]) {
-        let hits: Vec<(Real, Real)> = angles
-            .iter()
-            .zip(ranges)
-            .filter(|(_, r)| r.is_finite() && **r < max_range - MISS_TOLERANCE)
-            .map(|(a, r)| (r * a.cos(), r * a.sin()))
-            .collect();
+    /// whole horizon and -1 blocked at once. `hits` are the scan's hit points in the robot's
+    /// frame (x ahead, y to the left), as [`crate::sim::lidar::Lidar::hits`] gives them from
+    /// the origin.
+    pub fn clearances(&self, hits: &[Point], out: &mut [f32]) {
         let steps = (self.horizon_s / ARC_STEP_S).round().max(1.0) as usize;
         let r2 = self.radius * self.radius;
         for (j, o) in out.iter_mut().enumerate().take(self.arcs) {
             let w = self.turn_rate(j);
             let blocked = |t: Real| {
                 let (x, y) = arc_point(self.v, w, t);
-                hits.iter().any(|(hx, hy)| (hx - x).powi(2) + (hy - y).powi(2) < r2)
+                hits.iter().any(|h| (h.x - x).powi(2) + (h.y - y).powi(2) < r2)
             };
             let free_steps = (0..=steps).take_while(|&k| !blocked(k as Real * ARC_STEP_S)).count();
             let t = free_steps.saturating_sub(1) as Real * ARC_STEP_S;
@@ -103,7 +96,7 @@ mod tests {
     #[test]
     fn an_empty_scan_leaves_every_arc_free() {
         let mut out = [0.0f32; 5];
-        fan(5).clearances(&[-1.0, 0.0, 1.0], &[3.0, 3.0, 3.0], 3.0, &mut out);
+        fan(5).clearances(&[], &mut out);
         assert_eq!(out, [1.0; 5]);
     }
 
@@ -112,13 +105,13 @@ mod tests {
         // A hit 0.51 m straight ahead: the disc (0.2 m) touches it after 0.31 m, at 1.033 s
         // of 0.3 m/s; the last free pose checked is the one at 1.0 s.
         let mut out = [0.0f32; 1];
-        fan(1).clearances(&[0.0], &[0.51], 3.0, &mut out);
+        fan(1).clearances(&[Point::new(0.51, 0.0)], &mut out);
         let t = (out[0] as Real + 1.0) / 2.0 * 1.5;
         assert!((t - 1.0).abs() < 1e-6, "free for {t} s");
         // The hardest turns curve past it (the arc's circle keeps 0.28 m from the post): free
         // for the horizon either way.
         let mut out = [0.0f32; 3];
-        fan(3).clearances(&[0.0], &[0.51], 3.0, &mut out);
+        fan(3).clearances(&[Point::new(0.51, 0.0)], &mut out);
         assert_eq!([out[0], out[2]], [1.0, 1.0], "{out:?}");
         assert!(out[1] < 0.5, "straight {}", out[1]);
     }
@@ -126,7 +119,7 @@ mod tests {
     #[test]
     fn a_hit_inside_the_disc_blocks_every_arc_at_once() {
         let mut out = [0.0f32; 3];
-        fan(3).clearances(&[1.0], &[0.1], 3.0, &mut out);
+        fan(3).clearances(&[Point::new(0.1 * 1.0f64.cos(), 0.1 * 1.0f64.sin())], &mut out);
         assert_eq!(out, [-1.0; 3]);
     }
 }

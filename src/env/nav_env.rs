@@ -276,7 +276,9 @@ impl NavEnv {
         let mut n = beams * stacked;
         if self.env.arcs > 0 {
             let arcs = &mut out[n..n + self.env.arcs];
-            self.arc_fan().clearances(self.lidar.angles(), &self.state.scan, self.lidar.config.max_range, arcs);
+            // The scan's hits seen from the origin facing +x: the robot's own frame.
+            let hits: Vec<Point> = self.lidar.hits(&Pose::new(0.0, 0.0, 0.0), &self.state.scan).collect();
+            self.arc_fan().clearances(&hits, arcs);
             n += self.env.arcs;
         }
         let to_goal = self.state.goal - self.state.pose.position();

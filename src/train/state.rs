@@ -359,7 +359,7 @@ impl Trainer {
             )));
         }
         let seed = cfg.seed;
-        let obs_dim = crate::env::obs_dim(cfg.lidar.beams, &cfg.env);
+        let obs_dim = cfg.obs_dim();
         let agent = Learner::new(obs_dim, cfg.discrete_actions(), &cfg.agent, rng::derive_seed(seed, "agent", 0))?;
         let replay = ReplayBuffer::new(cfg.agent.buffer_capacity, obs_dim, replay_action_dim(&cfg.agent))?;
         let priorities = uses_priorities(&cfg.agent).then(|| Priorities::new(cfg.agent.buffer_capacity));
@@ -470,7 +470,7 @@ impl Trainer {
         remove_stale_temp_files(out);
         let bundle = Bundle::read(&path)?;
         let adjusted = check_resumable(&bundle, &cfg, &path)?;
-        let obs_dim = crate::env::obs_dim(cfg.lidar.beams, &cfg.env);
+        let obs_dim = cfg.obs_dim();
         let agent = Learner::load_parts(obs_dim, cfg.discrete_actions(), &cfg.agent, &bundle, &path)?;
         let state_bytes = bundle.require("train.state", &path)?;
         if let Some(v) = crate::io::json_u64(state_bytes, "version")
