@@ -325,6 +325,17 @@ fn shipped_policies_load_and_drive() {
         let (_, cfg) = prm_ddpg::experiment::load_policy(&path).unwrap();
         assert_eq!((cfg.env.arcs, cfg.train.shield.penalty), (9, 5.0));
     }
+    // The default generalist's members: the same recipe behind a training shield that keeps
+    // less room (`train.shield.inflation` below the 5 cm default), listed by its ensemble file.
+    let list =
+        prm_ddpg::experiment::EnsembleFile::read(Path::new("checkpoints/generalist-tight/ensemble.toml")).unwrap();
+    assert!(list.members.len() >= 3, "{:?}", list.members);
+    for path in &list.members {
+        shipped_policy_drives(path, 36);
+        let (_, cfg) = prm_ddpg::experiment::load_policy(path).unwrap();
+        assert_eq!((cfg.env.arcs, cfg.train.shield.penalty), (9, 5.0), "{}", path.display());
+        assert!(cfg.train.shield.inflation < 0.05, "{}: {}", path.display(), cfg.train.shield.inflation);
+    }
     for (dir, penalty) in [("generalist-shielded", 1.0), ("generalist-careful", 5.0)] {
         let (_, cfg) = prm_ddpg::experiment::load_policy(&Path::new("checkpoints").join(dir).join("best.bin")).unwrap();
         assert_eq!((cfg.train.shield.envs, cfg.train.shield.penalty), (4, penalty), "{dir}");
