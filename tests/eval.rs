@@ -468,7 +468,7 @@ fn an_ensemble_of_checkpoints_drives_as_one_policy() {
     let args = ["eval", "--checkpoint", arcs, "--map", "se", "--methods", "prm-ddpg", "--runs", "1"];
     let text = succeeds(&[&args[..], &["--no-figures", "--out", out.to_str().unwrap()]].concat());
     assert!(text.contains("ensemble (critic) of 3 policies") && text.contains("| PRM-DDPG | 1/1 |"), "{text}");
-    // And the default generalist, whatever the number of members its file lists.
+    // And the generalist README recommends, whatever the number of members its file lists.
     let tight = concat!(env!("CARGO_MANIFEST_DIR"), "/checkpoints/generalist-tight");
     let members = prm_ddpg::experiment::EnsembleFile::read(&std::path::Path::new(tight).join("ensemble.toml"))
         .unwrap()
