@@ -9,7 +9,7 @@
 
 use super::EnvConfig;
 use crate::sim::geometry::{Point, Real};
-use crate::sim::robot::RobotConfig;
+use crate::sim::robot::{Pose, RobotConfig, integrate};
 
 /// Time between two checked poses along an arc, seconds (1.5 cm at 0.3 m/s, well below the
 /// 0.15 m obstacles of the generated worlds).
@@ -55,25 +55,15 @@ impl ArcFan {
         for (j, o) in out.iter_mut().enumerate().take(self.arcs) {
             let w = self.turn_rate(j);
             let blocked = |t: Real| {
-                let (x, y) = arc_point(self.v, w, t);
-                hits.iter().any(|h| (h.x - x).powi(2) + (h.y - y).powi(2) < r2)
+                // The exact arc from the origin facing +x: the robot's own frame, as the hits.
+                let p = integrate(Pose::new(0.0, 0.0, 0.0), self.v, w, t).position();
+                hits.iter().any(|h| (h - p).norm_squared() < r2)
             };
             let free_steps = (0..=steps).take_while(|&k| !blocked(k as Real * ARC_STEP_S)).count();
             let t = free_steps.saturating_sub(1) as Real * ARC_STEP_S;
             let t = if free_steps > steps { self.horizon_s } else { t.min(self.horizon_s) };
             *o = (2.0 * t / self.horizon_s - 1.0) as f32;
         }
-    }
-}
-
-/// The robot's position after `t` seconds at speed `v` and turn rate `w`, in the frame of its
-/// start pose (x ahead, y to the left).
-fn arc_point(v: Real, w: Real, t: Real) -> (Real, Real) {
-    if w.abs() < 1e-9 {
-        (v * t, 0.0)
-    } else {
-        let turned = w * t;
-        (v / w * turned.sin(), v / w * (1.0 - turned.cos()))
     }
 }
 
