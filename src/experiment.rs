@@ -80,13 +80,14 @@ pub fn eval_scenarios(cfg: &ExperimentConfig, worlds: &[Arc<World>]) -> Result<V
                 true => routes.plan(world, cfg.robot.radius, &s.start.position(), &s.goal, &mut route_rng)?,
                 false => None,
             };
+            // Evaluation sets keep `scenario.unseen` throughout (no curriculum).
+            let draw = cfg.scenario.unseen_draw(u64::MAX, &cfg.planner.reference);
             let unseen = unseen::draw_for_episode(
                 world,
                 cfg.robot.radius,
                 &s.start.position(),
                 &s.goal,
-                cfg.scenario.unseen,
-                cfg.scenario.unseen_share,
+                &draw,
                 &mut unseen_rng,
             )?;
             out.push(EvalCase { map: m, scenario: s, unseen, route: route.unwrap_or_default() });

@@ -36,7 +36,7 @@ pub use nav_env::{NavEnv, NavState, StepResult, obs_dim};
 pub use reward::{ProgressMetric, RewardConfig, StepFacts};
 pub use rollout::{Rollout, outcome_rates, rollout_envs, rollout_following, rollout_scenarios};
 pub use route::{RouteTraining, WaypointRule};
-pub use scenario::{MAX_SCENARIO_TRIES, MAX_TRAINING_UNSEEN, MapOrder, Scenario, ScenarioConfig};
+pub use scenario::{MAX_SCENARIO_TRIES, MAX_TRAINING_UNSEEN, MapOrder, Scenario, ScenarioConfig, UnseenCheck};
 pub use vec_env::{EpisodeSummary, VecEnv, VecEnvState};
 
 /// `[env]`: episode length and observation scaling.

@@ -13,6 +13,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, FieldError, Result};
+use crate::planning::ReferenceConfig;
 use crate::sim::geometry::{Point, Real, Vector};
 use crate::sim::robot::Pose;
 use crate::sim::world::World;
@@ -61,6 +62,10 @@ pub struct ScenarioConfig {
     /// uniformly from 1 to this. Default 0: none. Evaluation sets drawn during training get
     /// them too, so `best.bin` is picked on the task it is trained for.
     pub unseen: usize,
+    /// Fewest unseen obstacles an episode that has them draws (default 1: 1 to `unseen`,
+    /// uniform). `eval --unseen 3` always places 3; `unseen_min = 3` with `unseen = 3` trains
+    /// on that count, capped by `unseen_ramp_steps` while its curriculum lasts.
+    pub unseen_min: usize,
     /// Fraction of episodes with unseen obstacles when `unseen` > 0; the others run on the map
     /// as it is, so plain point-to-point episodes stay in the mix. Default 0.5.
     pub unseen_share: Real,
@@ -70,6 +75,12 @@ pub struct ScenarioConfig {
     /// to pass one obstacle. Evaluation sets drawn during training keep `unseen` throughout.
     /// Default 0: `unseen` from the first step.
     pub unseen_ramp_steps: u64,
+    /// How a training or validation episode checks that its unseen obstacles leave a way
+    /// through: `"grid"` (a 0.1 m grid, the default, cheap) or `"exact"` (the reference
+    /// planner of `[planner.reference]`, as `eval --unseen` checks). The grid refuses most
+    /// gaps that leave under a few centimetres a side, so a policy trained with it meets
+    /// fewer of the squeezes `eval` places (`examples/unseen_spare.rs` counts both).
+    pub unseen_check: UnseenCheck,
     /// How an environment picks its next training map at a reset: `"turn"` (the next one in the
     /// list, the default) or `"random"` (a uniform draw: with hundreds of generated worlds,
     /// turns would show each environment only a stretch of the list).
@@ -81,6 +92,27 @@ pub struct ScenarioConfig {
     /// (the route decides what is in sight); where PRM finds no path the episode runs point to
     /// point. Default 0: none, and the scenario stream is the one it was before this key.
     pub route_share: Real,
+}
+
+/// How training checks that its unseen obstacles leave a way (`scenario.unseen_check`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum UnseenCheck {
+    /// A [`crate::env::unseen::TRAINING_GRID`] grid: route and check on cells.
+    #[default]
+    Grid,
+    /// The exact reference planner, as `eval --unseen`.
+    Exact,
+}
+
+impl UnseenCheck {
+    /// The reference planner settings a draw checks with: `reference` when exact, else none.
+    pub fn reference<'a>(&self, reference: &'a ReferenceConfig) -> Option<&'a ReferenceConfig> {
+        match self {
+            Self::Grid => None,
+            Self::Exact => Some(reference),
+        }
+    }
 }
 
 /// How training environments go through their maps (`scenario.map_order`).
@@ -109,8 +141,10 @@ impl Default for ScenarioConfig {
             retry_failed: 0.0,
             in_sight: 0.0,
             unseen: 0,
+            unseen_min: 1,
             unseen_share: 0.5,
             unseen_ramp_steps: 0,
+            unseen_check: UnseenCheck::Grid,
             map_order: MapOrder::Turn,
             route_share: 0.0,
         }
@@ -135,6 +169,21 @@ impl Validate for ScenarioConfig {
         }
         validate::count_in_range("scenario.unseen", self.unseen, 0, MAX_TRAINING_UNSEEN)?;
         validate::in_range("scenario.unseen_share", self.unseen_share, 0.0, 1.0)?;
+        if self.unseen > 0 && !(1..=self.unseen).contains(&self.unseen_min) {
+            return Err(FieldError::new(
+                "scenario.unseen_min",
+                self.unseen_min,
+                format!("must be from 1 to scenario.unseen ({})", self.unseen),
+            ));
+        }
+        if self.unseen_check == UnseenCheck::Exact && self.unseen == 0 {
+            return Err(FieldError::new(
+                "scenario.unseen_check",
+                "exact",
+                "checks the unseen obstacles training places, and scenario.unseen is 0: set \
+                 scenario.unseen to 1 or more, or leave scenario.unseen_check out",
+            ));
+        }
         if self.unseen_ramp_steps > 0 && self.unseen < 2 {
             return Err(FieldError::new(
                 "scenario.unseen_ramp_steps",
@@ -173,6 +222,17 @@ impl ScenarioConfig {
     /// own methods, so `route_share` goes.)
     pub fn uniform(&self) -> Self {
         Self { out_of_sight: 0.0, retry_failed: 0.0, route_share: 0.0, unseen_ramp_steps: 0, ..self.clone() }
+    }
+
+    /// How an episode that starts after `steps` environment steps draws its unseen
+    /// obstacles, checked with `reference` when `unseen_check` is exact.
+    pub fn unseen_draw<'a>(&self, steps: u64, reference: &'a ReferenceConfig) -> crate::env::unseen::EpisodeDraw<'a> {
+        crate::env::unseen::EpisodeDraw {
+            least: self.unseen_min,
+            most: self.unseen_at(steps),
+            share: self.unseen_share,
+            exact: self.unseen_check.reference(reference),
+        }
     }
 
     /// The most unseen obstacles a training episode that starts after `steps` environment
@@ -355,6 +415,20 @@ mod tests {
         assert!(ramp.validate().is_ok());
         let err = ScenarioConfig { unseen: 1, ..ramp }.validate().unwrap_err().to_string();
         assert!(err.contains("scenario.unseen_ramp_steps") && err.contains("scenario.unseen to 2"), "{err}");
+    }
+
+    #[test]
+    fn the_unseen_count_floor_and_the_exact_check_are_validated() {
+        let three = ScenarioConfig { unseen: 3, unseen_min: 3, unseen_check: UnseenCheck::Exact, ..Default::default() };
+        assert!(three.validate().is_ok());
+        let err = ScenarioConfig { unseen_min: 4, ..three.clone() }.validate().unwrap_err().to_string();
+        assert!(err.contains("scenario.unseen_min") && err.contains("from 1 to scenario.unseen (3)"), "{err}");
+        let err = ScenarioConfig { unseen_min: 0, ..three.clone() }.validate().unwrap_err().to_string();
+        assert!(err.contains("scenario.unseen_min"), "{err}");
+        let err = ScenarioConfig { unseen: 0, ..three }.validate().unwrap_err().to_string();
+        assert!(err.contains("scenario.unseen_check") && err.contains("scenario.unseen to 1"), "{err}");
+        // Without unseen obstacles the floor is not read.
+        assert!(ScenarioConfig { unseen_min: 5, ..Default::default() }.validate().is_ok());
     }
 
     #[test]

@@ -75,30 +75,49 @@ pub const TRAINING_GRID: Real = 0.1;
 /// Candidate sets training tries for each number of obstacles before trying one fewer.
 const TRAINING_SETS: usize = 10;
 
+/// How a training or validation episode draws its unseen obstacles (`[scenario]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeDraw<'a> {
+    /// Fewest obstacles an episode with them asks for (`scenario.unseen_min`, capped at `most`).
+    pub least: usize,
+    /// Most obstacles (`scenario.unseen`, or the curriculum's count by now); 0: none.
+    pub most: usize,
+    /// Fraction of episodes with obstacles (`scenario.unseen_share`).
+    pub share: Real,
+    /// The reference planner that routes and checks (`scenario.unseen_check = "exact"`), or
+    /// `None` for the grid.
+    pub exact: Option<&'a ReferenceConfig>,
+}
+
 /// The unseen obstacles of one training or validation episode from `start` to `goal` on
-/// `known` (`scenario.unseen`, `scenario.unseen_share`): none with probability
-/// `1 - share`, else 1 to `most` of them (uniform), placed as [`place`] places them along a way
-/// from start to goal. Where that many leave no way through, fewer; where start and goal are
-/// not joined, none. Draws nothing from `rng` when `most` is 0, so configs without unseen
-/// obstacles keep their scenario streams.
+/// `known` as `draw` asks: none with probability `1 - share`, else `least` to `most` of them
+/// (uniform), placed as [`place`] places them along a way from start to goal. Where that many
+/// leave no way through, fewer; where start and goal are not joined, none. Draws nothing from
+/// `rng` when `most` is 0, so configs without unseen obstacles keep their scenario streams.
 ///
-/// Unlike [`place`], the route and the check that a way is left come from a
-/// [`TRAINING_GRID`] grid, not the exact shortest path: on a maze of walls the exact search
-/// took about 0.2 s a placement, longer than the episode it serves. A rare set the grid lets
-/// pass but the exact geometry closes makes one episode a robot cannot finish.
+/// With `exact` `None` (`scenario.unseen_check = "grid"`), unlike [`place`], the route and
+/// the check that a way is left come from a [`TRAINING_GRID`] grid, not the exact shortest
+/// path: cheap, but a gap that leaves the robot under a few centimetres a side seldom shows
+/// on a 0.1 m grid, so such sets are redrawn; and a rare set the grid lets pass but the exact
+/// geometry closes makes one episode a robot cannot finish. With `exact` the reference
+/// planner routes and checks, as [`place`] does. With the defaults (1 to 3 obstacles, the
+/// grid) training meets about a third as many squeezes as `eval --unseen 3` places
+/// (`examples/unseen_spare.rs` counts them).
 pub fn draw_for_episode<R: Rng + ?Sized>(
     known: &World,
     radius: Real,
     start: &Point,
     goal: &Point,
-    most: usize,
-    share: Real,
+    draw: &EpisodeDraw,
     rng: &mut R,
 ) -> Result<Vec<Obstacle>> {
-    if most == 0 || rng.random::<Real>() >= share {
+    if draw.most == 0 || rng.random::<Real>() >= draw.share {
         return Ok(Vec::new());
     }
-    let n = rng.random_range(1..=most);
+    let n = rng.random_range(draw.least.clamp(1, draw.most)..=draw.most);
+    if let Some(reference) = draw.exact {
+        return draw_exact(known, radius, start, goal, n, reference, rng);
+    }
     let field = |world: &World| -> Result<DistanceField> {
         Ok(DistanceField::new(&OccupancyGrid::new(world, radius, TRAINING_GRID)?.into(), goal))
     };
@@ -106,6 +125,31 @@ pub fn draw_for_episode<R: Rng + ?Sized>(
     let route = Path::new(points);
     for k in (1..=n).rev() {
         if let Some(set) = first_set(known, radius, &route, k, TRAINING_SETS, rng, |w| Ok(field(w)?.reaches(start)))? {
+            return Ok(set);
+        }
+    }
+    Ok(Vec::new())
+}
+
+/// [`draw_for_episode`] with the exact reference planner: `n` obstacles along the shortest
+/// path on `known`, else fewer, else none (also where start and goal are not joined). Each
+/// count gets as many candidate sets as [`place`] gives (`SETS`): the sets that survive many
+/// tries are the ones that barely leave a way, so fewer tries would place fewer squeezes
+/// than `eval` does.
+fn draw_exact<R: Rng + ?Sized>(
+    known: &World,
+    radius: Real,
+    start: &Point,
+    goal: &Point,
+    n: usize,
+    reference: &ReferenceConfig,
+    rng: &mut R,
+) -> Result<Vec<Obstacle>> {
+    let plan = reference_path(known, radius, start, goal, reference)?;
+    let Some(route) = plan.path.filter(|_| plan.status.is_solved()) else { return Ok(Vec::new()) };
+    let leaves_a_way = |world: &World| Ok(reference_path(world, radius, start, goal, reference)?.status.is_solved());
+    for k in (1..=n).rev() {
+        if let Some(set) = first_set(known, radius, &route, k, SETS, rng, leaves_a_way)? {
             return Ok(set);
         }
     }
@@ -192,6 +236,11 @@ mod tests {
 
     use super::*;
 
+    /// Grid draws of 1 to `most` obstacles in `share` of the episodes.
+    fn grid(most: usize, share: Real) -> EpisodeDraw<'static> {
+        EpisodeDraw { least: 1, most, share, exact: None }
+    }
+
     #[test]
     fn obstacles_sit_on_the_route_away_from_the_ends_and_leave_a_way() {
         let map = crate::sim::maps::load_map(std::path::Path::new("fe")).unwrap();
@@ -230,12 +279,12 @@ mod tests {
         // Off: no obstacle and the stream untouched, so configs without them keep their draws.
         let mut a = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let mut b = a.clone();
-        assert!(draw_for_episode(&map.world, 0.2, &start, &goal, 0, 1.0, &mut a).unwrap().is_empty());
+        assert!(draw_for_episode(&map.world, 0.2, &start, &goal, &grid(0, 1.0), &mut a).unwrap().is_empty());
         assert_eq!(a.random::<u64>(), b.random::<u64>());
         let mut counts = [0usize; 4];
         for seed in 0..24 {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-            let set = draw_for_episode(&map.world, 0.2, &start, &goal, 3, 1.0, &mut rng).unwrap();
+            let set = draw_for_episode(&map.world, 0.2, &start, &goal, &grid(3, 1.0), &mut rng).unwrap();
             counts[set.len()] += 1;
             let world = map.world.with_extra_obstacles(&set).unwrap();
             assert!(world.is_free(&start, 0.2) && world.is_free(&goal, 0.2), "seed {seed}: {set:?}");
@@ -243,13 +292,49 @@ mod tests {
             let plan = reference_path(&world, 0.2, &start, &goal, &ReferenceConfig::default()).unwrap();
             assert!(plan.status.is_solved(), "seed {seed}: {set:?} closes the way");
             let mut again = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-            assert_eq!(draw_for_episode(&map.world, 0.2, &start, &goal, 3, 1.0, &mut again).unwrap(), set);
+            assert_eq!(draw_for_episode(&map.world, 0.2, &start, &goal, &grid(3, 1.0), &mut again).unwrap(), set);
         }
         assert_eq!(counts[0], 0, "share 1 always places some: {counts:?}");
         assert!(counts[1] > 0 && counts[3] > 0, "1 to 3 obstacles: {counts:?}");
         // Share 0: none.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        assert!(draw_for_episode(&map.world, 0.2, &start, &goal, 3, 0.0, &mut rng).unwrap().is_empty());
+        assert!(draw_for_episode(&map.world, 0.2, &start, &goal, &grid(3, 0.0), &mut rng).unwrap().is_empty());
+    }
+
+    #[test]
+    fn exact_training_draws_leave_a_way_for_the_reference_planner() {
+        use rand::Rng;
+        let map = crate::sim::maps::load_map(std::path::Path::new("se")).unwrap();
+        let (start, goal) = (map.start.unwrap(), map.goal.unwrap());
+        let cfg = ReferenceConfig::default();
+        let exact = EpisodeDraw { least: 1, most: 3, share: 1.0, exact: Some(&cfg) };
+        let mut counts = [0usize; 4];
+        for seed in 0..12 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let set = draw_for_episode(&map.world, 0.2, &start, &goal, &exact, &mut rng).unwrap();
+            counts[set.len()] += 1;
+            let world = map.world.with_extra_obstacles(&set).unwrap();
+            assert!(world.is_free(&start, 0.2) && world.is_free(&goal, 0.2), "seed {seed}: {set:?}");
+            assert!(reference_path(&world, 0.2, &start, &goal, &cfg).unwrap().status.is_solved(), "seed {seed}");
+            let mut again = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            assert_eq!(draw_for_episode(&map.world, 0.2, &start, &goal, &exact, &mut again).unwrap(), set);
+        }
+        assert!(counts[1] > 0 && counts[3] > 0, "1 to 3 obstacles: {counts:?}");
+        // `least` 3: three wherever three leave a way (SE's query leaves room for them).
+        let three = EpisodeDraw { least: 3, ..exact };
+        for seed in 0..4 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            assert_eq!(draw_for_episode(&map.world, 0.2, &start, &goal, &three, &mut rng).unwrap().len(), 3);
+        }
+        // Off draws nothing from the stream, exact or not.
+        let mut a = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let mut b = a.clone();
+        assert!(
+            draw_for_episode(&map.world, 0.2, &start, &goal, &EpisodeDraw { most: 0, ..exact }, &mut a)
+                .unwrap()
+                .is_empty()
+        );
+        assert_eq!(a.random::<u64>(), b.random::<u64>());
     }
 
     #[test]

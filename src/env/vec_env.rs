@@ -17,6 +17,7 @@ use super::scenario::MapOrder;
 use super::unseen;
 use super::{CostGrid, EnvConfig, NavEnv, NavState, Outcome, RewardConfig, Scenario, ScenarioConfig, StepResult};
 use crate::error::{Error, Result};
+use crate::planning::ReferenceConfig;
 use crate::rng::{self, StreamRng};
 use crate::sim::geometry::Point;
 use crate::sim::lidar::Lidar;
@@ -89,6 +90,9 @@ pub struct VecEnv {
     /// Environment steps trained so far ([`VecEnv::set_steps`]), which a curriculum on the
     /// unseen obstacle count (`scenario.unseen_ramp_steps`) reads at each reset.
     steps: u64,
+    /// The reference planner settings `scenario.unseen_check = "exact"` checks unseen
+    /// obstacles with ([`VecEnv::with_reference`]).
+    reference: ReferenceConfig,
 }
 
 impl VecEnv {
@@ -146,6 +150,7 @@ impl VecEnv {
             files_draw: None,
             routes: None,
             steps: 0,
+            reference: ReferenceConfig::default(),
         };
         for i in 0..n_envs {
             v.reset_env(i, false)?;
@@ -166,13 +171,13 @@ impl VecEnv {
                 let routes = self.routes.as_ref().filter(|r| slot.scenario_rng.random::<f64>() < r.share);
                 let draw = if routes.is_some() { self.scenario.for_routes() } else { self.scenario.clone() };
                 let s = draw.sample(&known, radius, &mut slot.scenario_rng)?;
+                let draw = self.scenario.unseen_draw(self.steps, &self.reference);
                 let u = unseen::draw_for_episode(
                     &known,
                     radius,
                     &s.start.position(),
                     &s.goal,
-                    self.scenario.unseen_at(self.steps),
-                    self.scenario.unseen_share,
+                    &draw,
                     &mut slot.scenario_rng,
                 )?;
                 let route = match routes {
@@ -214,6 +219,20 @@ impl VecEnv {
         let radius = self.envs[i].robot().radius();
         slot.waypoint = rules.rule.select(&self.worlds[slot.map], radius, &slot.route, slot.waypoint, pos, |_, _| ());
         Some(slot.route[slot.waypoint])
+    }
+
+    /// Checks the unseen obstacles of exact draws (`scenario.unseen_check = "exact"`) with
+    /// `reference` (the config's `[planner.reference]`, as `eval` does) and starts every
+    /// environment's episode again with them (the first were drawn by [`VecEnv::new`] with
+    /// the defaults). Nothing changes for grid draws.
+    pub fn with_reference(mut self, reference: ReferenceConfig) -> Result<Self> {
+        self.reference = reference;
+        if self.scenario.unseen_check.reference(&self.reference).is_some() {
+            for i in 0..self.envs.len() {
+                self.reset_env(i, false)?;
+            }
+        }
+        Ok(self)
     }
 
     /// Makes `share` of the episodes follow a PRM route on the known map
@@ -421,6 +440,37 @@ mod tests {
     }
 
     /// Two environments on FE drawing from `scenario`, ending by the step limit after 3 steps.
+    #[test]
+    fn exact_draws_with_a_floor_place_that_many_where_they_fit() {
+        use super::super::UnseenCheck;
+        let scenario = ScenarioConfig {
+            unseen: 2,
+            unseen_min: 2,
+            unseen_share: 1.0,
+            unseen_check: UnseenCheck::Exact,
+            ..ScenarioConfig::default()
+        };
+        let mut v = with_scenario(scenario.clone()).with_reference(ReferenceConfig::default()).unwrap();
+        let (mut results, mut finished, mut counts) = (Vec::new(), Vec::new(), Vec::new());
+        for _ in 0..4 {
+            counts.extend(v.slots.iter().map(|s| s.unseen.len()));
+            for _ in 0..3 {
+                v.step(&[-1.0, 0.0, -1.0, 0.0], &mut results, &mut finished).unwrap();
+            }
+        }
+        // Two wherever two find a place (start and goal 1 m apart may leave room for fewer).
+        assert!(counts.iter().all(|&n| n <= 2), "{counts:?}");
+        assert!(counts.iter().filter(|&&n| n == 2).count() >= 6, "mostly two: {counts:?}");
+        // The same seed draws the same sets; the grid check other ones from the same stream.
+        let again = with_scenario(scenario.clone()).with_reference(ReferenceConfig::default()).unwrap();
+        let exact = with_scenario(scenario.clone()).with_reference(ReferenceConfig::default()).unwrap();
+        assert_eq!(again.slots[0].unseen, exact.slots[0].unseen);
+        let grid = with_scenario(ScenarioConfig { unseen_check: UnseenCheck::Grid, ..scenario })
+            .with_reference(ReferenceConfig::default())
+            .unwrap();
+        assert_ne!(grid.slots[0].unseen, exact.slots[0].unseen);
+    }
+
     fn with_scenario(scenario: ScenarioConfig) -> VecEnv {
         let world = Arc::new(crate::sim::maps::load_map(std::path::Path::new("fe")).unwrap().world);
         VecEnv::new(

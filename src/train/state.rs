@@ -445,7 +445,8 @@ impl Trainer {
             cfg.scenario.clone(),
             cfg.train.n_envs,
             rng::derive_seed(cfg.seed, "env", 0),
-        )?;
+        )?
+        .with_reference(cfg.planner.reference.clone())?;
         let envs = match cfg.map.files_share {
             Some(share) => envs.with_files_share(worlds.len().saturating_sub(cfg.map.generated_count()), share)?,
             None => envs,
