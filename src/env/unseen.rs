@@ -101,8 +101,9 @@ pub struct EpisodeDraw<'a> {
 /// on a 0.1 m grid, so such sets are redrawn; and a rare set the grid lets pass but the exact
 /// geometry closes makes one episode a robot cannot finish. With `exact` the reference
 /// planner routes and checks, as [`place`] does. With the defaults (1 to 3 obstacles, the
-/// grid) training meets about a third as many squeezes as `eval --unseen 3` places
-/// (`examples/unseen_spare.rs` counts them).
+/// grid) training meets fewer squeezes than `eval --unseen 3` places: under 5 cm a side in
+/// 20 and 15 of 100 draws on validation mazes and mixed worlds, against 36 and 24
+/// (`examples/unseen_spare.rs` counts them; docs/generalist.md has the table).
 pub fn draw_for_episode<R: Rng + ?Sized>(
     known: &World,
     radius: Real,
