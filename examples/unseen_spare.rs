@@ -4,7 +4,8 @@
 //! measures the room a side of the widest way with the exact reference planner (`way_spare`).
 //! Figures for docs/generalist.md.
 //!
-//! `cargo run --release --example unseen_spare -- DIR [PAIRS_PER_MAP]`
+//! `cargo run --release --example unseen_spare -- [DIR] [PAIRS_PER_MAP]` (DIR: a folder of TOML
+//! maps such as `map generate --count` writes; default configs/maps, FE and SE; 4 pairs).
 
 use std::path::PathBuf;
 
@@ -16,6 +17,8 @@ use rand::Rng;
 
 const RADIUS: f64 = 0.2;
 const SPAN: f64 = 0.1;
+/// Random start-goal draws a map gets before it is reported as too small.
+const MAX_TRIES: usize = 100_000;
 
 /// Bins: impassable, under 2.5 cm, 2.5-5 cm, 5-10 cm, 10 cm or more.
 fn bin(spare: Option<f64>) -> usize {
@@ -30,7 +33,7 @@ fn bin(spare: Option<f64>) -> usize {
 
 fn main() -> prm_ddpg::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let dir = PathBuf::from(args.first().map(String::as_str).unwrap_or("."));
+    let dir = PathBuf::from(args.first().map(String::as_str).unwrap_or("configs/maps"));
     let pairs: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(4);
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
         .map_err(|e| prm_ddpg::Error::io(&dir, "cannot list", e))?
@@ -43,8 +46,16 @@ fn main() -> prm_ddpg::Result<()> {
     let mut counts = [[0usize; 5]; 5];
     for f in &files {
         let world = load_map(f)?.world;
-        let mut done = 0;
+        let (mut done, mut tries) = (0, 0);
         while done < pairs {
+            tries += 1;
+            if tries > MAX_TRIES {
+                return Err(prm_ddpg::Error::Usage(format!(
+                    "{}: found {done} of {pairs} start-goal pairs 1-8 m apart with 0.35 m clearance, a way \
+                     through and room for 3 unseen obstacles in {MAX_TRIES} draws: pass a folder of larger maps",
+                    f.display()
+                )));
+            }
             let p = |rng: &mut prm_ddpg::rng::StreamRng| {
                 Point::new(rng.random::<f64>() * world.width(), rng.random::<f64>() * world.height())
             };
