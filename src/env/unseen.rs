@@ -124,12 +124,7 @@ pub fn draw_for_episode<R: Rng + ?Sized>(
     };
     let Some(points) = field(known)?.descend(start, goal) else { return Ok(Vec::new()) };
     let route = Path::new(points);
-    for k in (1..=n).rev() {
-        if let Some(set) = first_set(known, radius, &route, k, TRAINING_SETS, rng, |w| Ok(field(w)?.reaches(start)))? {
-            return Ok(set);
-        }
-    }
-    Ok(Vec::new())
+    fewer_until_placed(known, radius, &route, n, TRAINING_SETS, rng, |w| Ok(field(w)?.reaches(start)))
 }
 
 /// [`draw_for_episode`] with the exact reference planner: `n` obstacles along the shortest
@@ -149,8 +144,23 @@ fn draw_exact<R: Rng + ?Sized>(
     let plan = reference_path(known, radius, start, goal, reference)?;
     let Some(route) = plan.path.filter(|_| plan.status.is_solved()) else { return Ok(Vec::new()) };
     let leaves_a_way = |world: &World| Ok(reference_path(world, radius, start, goal, reference)?.status.is_solved());
+    fewer_until_placed(known, radius, &route, n, SETS, rng, leaves_a_way)
+}
+
+/// The first accepted set of `n` obstacles ([`first_set`], `tries` candidates), else of one
+/// fewer, and so on; none when not even one obstacle finds a place: training's episodes take
+/// the crowd that fits rather than fail.
+fn fewer_until_placed<R: Rng + ?Sized>(
+    known: &World,
+    radius: Real,
+    route: &Path,
+    n: usize,
+    tries: usize,
+    rng: &mut R,
+    mut leaves_a_way: impl FnMut(&World) -> Result<bool>,
+) -> Result<Vec<Obstacle>> {
     for k in (1..=n).rev() {
-        if let Some(set) = first_set(known, radius, &route, k, SETS, rng, leaves_a_way)? {
+        if let Some(set) = first_set(known, radius, route, k, tries, rng, &mut leaves_a_way)? {
             return Ok(set);
         }
     }
