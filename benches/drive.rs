@@ -33,6 +33,13 @@ fn bench_dwa(c: &mut Criterion) {
         ("dwa_step_7_beams_fe", DwaConfig::default()),
         ("dwa_step_7_beams_map_layer_fe", DwaConfig { map_layer: true, ..DwaConfig::default() }),
         ("dwa_step_360_beams_fe", DwaConfig { beams: 360, ..DwaConfig::default() }),
+        // The generalist's 36 beams all round, with the default memory and with the finer one
+        // of configs/eval-clutter-fine.toml (a hit per 5 mm cell: more points to check).
+        ("dwa_step_36_beams_fe", DwaConfig { beams: 36, ..DwaConfig::default() }),
+        (
+            "dwa_step_36_beams_fine_memory_fe",
+            DwaConfig { beams: 36, memory_cell: 0.005, inflation: 0.0075, ..DwaConfig::default() },
+        ),
     ];
     for (name, dwa_cfg) in variants {
         let mut env = prm_ddpg::experiment::make_env(&cfg, Arc::new(map.world.clone())).expect("env");

@@ -39,6 +39,14 @@ fn shipped_configs_load_and_resolve_maps() {
     let drivable = ExperimentConfig::load(Path::new("configs/eval-clutter-drivable.toml")).unwrap();
     assert_eq!(drivable.planner, clutter.planner);
     assert!(drivable.nav.drivable_roadmap && drivable.nav.switch_radius == 0.2);
+    // The finer memory of hits: the replanning config's planner and follower, DWA keeping a
+    // hit per 5 mm cell and 7.5 mm from it, the shield 2 cm and handing over.
+    let replan = ExperimentConfig::load(Path::new("configs/eval-clutter-replan.toml")).unwrap();
+    let fine = ExperimentConfig::load(Path::new("configs/eval-clutter-fine.toml")).unwrap();
+    assert_eq!((&fine.planner, &fine.nav), (&replan.planner, &replan.nav));
+    assert_eq!((fine.dwa.memory_cell, fine.dwa.inflation), (0.005, 0.0075));
+    assert_eq!((fine.shield.inflation, fine.shield.handover_after_escapes), (0.02, 3));
+    assert!(fine.dwa.memory_cell < replan.dwa.memory_cell);
     // Every key is optional: an empty file is the defaults.
     assert_eq!(load_text(""), "");
 }

@@ -129,6 +129,33 @@ fn the_map_layer_and_a_dense_lidar_see_what_seven_beams_miss() {
 }
 
 #[test]
+fn a_fine_memory_passes_a_slot_the_default_one_stops_at() {
+    // An unmapped wall across the way with a slot leaving 1.5 cm a side: below the default
+    // inflation (2 cm), above the fine memory's 7.5 mm. 36 beams all round, as the generalist.
+    let known = World::new("open", 10.0, 10.0, vec![]).expect("world");
+    let half_slot = 0.2 + 0.015;
+    let walled = known
+        .with_extra_obstacles(&[
+            Obstacle::Rect { min: [4.5, 0.0], max: [4.7, 5.0 - half_slot] },
+            Obstacle::Rect { min: [4.5, 5.0 + half_slot], max: [4.7, 10.0] },
+        ])
+        .expect("world");
+    let start = Pose::new(1.0, 4.8, 0.0);
+    let goal = Point::new(8.0, 5.0);
+    let route = shortest(&walled, start.position(), goal);
+    let nav = DriveLimits { time_limit_s: 60.0, ..DriveLimits::default() };
+    let coarse = DwaConfig { beams: 36, ..DwaConfig::default() };
+    let fine = DwaConfig { memory_cell: 0.005, inflation: 0.0075, ..coarse.clone() };
+    let (out, _) = drive(&known, &walled, start, &[goal], Some(&route), &fine, &nav);
+    assert_eq!(out.drive.outcome, Outcome::Arrived, "fine memory after {} s", out.drive.time_s);
+    assert!(min_gap(&walled, &out) > 0.0);
+    let (out, _) = drive(&known, &walled, start, &[goal], Some(&route), &coarse, &nav);
+    assert_eq!(out.drive.outcome, Outcome::TimedOut);
+    assert!(min_gap(&walled, &out) > 0.0);
+    assert!(out.drive.trajectory.iter().all(|p| p.x < 4.5));
+}
+
+#[test]
 fn the_same_inputs_give_the_same_trajectory() {
     let map = load_map(FsPath::new("fe")).expect("built-in map");
     let (start, goal) = (map.start.expect("start"), map.goal.expect("goal"));
