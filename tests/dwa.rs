@@ -142,6 +142,8 @@ fn a_fine_memory_passes_a_slot_the_default_one_stops_at() {
         .expect("world");
     let start = Pose::new(1.0, 4.8, 0.0);
     let goal = Point::new(8.0, 5.0);
+    // The carrot runs through the slot (planned on the driven world), so the two drives differ
+    // only in what DWA remembers and how close it may pass.
     let route = shortest(&walled, start.position(), goal);
     let nav = DriveLimits { time_limit_s: 60.0, ..DriveLimits::default() };
     let coarse = DwaConfig { beams: 36, ..DwaConfig::default() };
