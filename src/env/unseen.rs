@@ -55,8 +55,8 @@ pub fn place<R: Rng + ?Sized>(
     let (Some(start), Some(goal)) = (route.start(), route.end()) else {
         return Err(Error::Usage("unseen obstacles need a route with a start and a goal".into()));
     };
-    let leaves_a_way = |world: &World| Ok(reference_path(world, radius, &start, &goal, reference)?.status.is_solved());
-    if let Some(set) = first_set(known, radius, route, n, SETS, rng, leaves_a_way)? {
+    if let Some(set) = first_set(known, radius, route, n, SETS, rng, reference_check(radius, &start, &goal, reference))?
+    {
         return Ok(set);
     }
     Err(Error::Usage(format!(
@@ -143,8 +143,18 @@ fn draw_exact<R: Rng + ?Sized>(
 ) -> Result<Vec<Obstacle>> {
     let plan = reference_path(known, radius, start, goal, reference)?;
     let Some(route) = plan.path.filter(|_| plan.status.is_solved()) else { return Ok(Vec::new()) };
-    let leaves_a_way = |world: &World| Ok(reference_path(world, radius, start, goal, reference)?.status.is_solved());
-    fewer_until_placed(known, radius, &route, n, SETS, rng, leaves_a_way)
+    fewer_until_placed(known, radius, &route, n, SETS, rng, reference_check(radius, start, goal, reference))
+}
+
+/// The way-through check `eval --unseen` places by: the exact reference planner still joins
+/// `start` and `goal` for a disc of `radius` in the driven world.
+fn reference_check<'a>(
+    radius: Real,
+    start: &'a Point,
+    goal: &'a Point,
+    reference: &'a ReferenceConfig,
+) -> impl FnMut(&World) -> Result<bool> + 'a {
+    move |world| Ok(reference_path(world, radius, start, goal, reference)?.status.is_solved())
 }
 
 /// The first accepted set of `n` obstacles ([`first_set`], `tries` candidates), else of one
